@@ -11,7 +11,7 @@ from hltp.models.fusion import FusionConfig, FusionModule, modality_disparity, s
 from hltp.models.graph_attention import DenseGATv2
 from hltp.models.spatial import CELL_AGENT, TARGET_CELL, SpatialConfig, SpatialEncoder, quarter_means
 from hltp.models.temporal import TemporalConfig, TemporalEncoder, quarter_ends
-from hltp.models.visual_pooling import pooled_visual
+from hltp.models.visual_pooling import VISUAL_SCALE, pooled_visual
 
 
 def gatv2_reference(gat: DenseGATv2, x: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -108,10 +108,12 @@ def test_pooled_visual_weights_and_masks():
     s = torch.arange(1.0, 9.0).view(1, 2, 1, 4)
     h = torch.tensor([[[2.0], [3.0]]])
     mask = torch.tensor([[True, False]])
+    scale = torch.tensor(VISUAL_SCALE)
     out = pooled_visual(s, h, mask, use_weight=True)
-    assert out[0, 0, 0].tolist() == [2.0, 4.0, 6.0, 8.0]
+    torch.testing.assert_close(out[0, 0, 0], torch.tensor([2.0, 4.0, 6.0, 8.0]) / scale)
     assert out[0, 1].abs().sum() == 0
-    assert pooled_visual(s, h, torch.ones(1, 2, dtype=torch.bool), use_weight=False)[0, 1, 0].tolist() == [5, 6, 7, 8]
+    unweighted = pooled_visual(s, h, torch.ones(1, 2, dtype=torch.bool), use_weight=False)[0, 1, 0]
+    torch.testing.assert_close(unweighted, torch.tensor([5.0, 6.0, 7.0, 8.0]) / scale)
 
 
 def test_gaussian_params_bounds_and_cumulative_means():
@@ -264,3 +266,15 @@ def test_attention_dropout_keeps_the_expected_output():
     assert not torch.allclose(dropped[:1], plain)
     # Dropped weights are rescaled by 1 / (1 - p), so the mean output is the plain one.
     torch.testing.assert_close(dropped.mean(0), plain[0], atol=0.03, rtol=0)
+
+
+def test_fusion_attention_dropout_is_its_own_setting():
+    torch.manual_seed(12)
+    temporal, spatial = torch.randn(3, 4, 5), torch.randn(3, 4, 6)
+    outs = {}
+    for p in (0.0, 0.5):
+        fuse = FusionModule(FusionConfig(d_model=8, heads=2, ff=12, layers=1, dropout=0.0,
+                                         attention_dropout=p)).train()
+        outs[p] = (fuse(temporal, spatial)[0], fuse(temporal, spatial)[0])
+    torch.testing.assert_close(*outs[0.0], atol=0, rtol=0)  # residual dropout 0: deterministic
+    assert not torch.allclose(*outs[0.5])  # the attention weights are dropped

@@ -18,9 +18,10 @@ shrunk by scaling), averaged over the batch.
 The encoder layers are ``nn.TransformerEncoderLayer`` (post-norm, ReLU; their
 parameters and names), run by :func:`encoder_layer` rather than their own
 forward: the same math without the (V, B, d) transposes of batch-first
-multi-head attention, with the attention dropout applied to the weights but
-its 1 / (1 - p) rescaling to the smaller (B, H, V, d_h) output, and in eval
-mode (no dropout) a fused ``scaled_dot_product_attention`` kernel.
+multi-head attention, through ``scaled_dot_product_attention``. Dropout on the
+attention weights is ``attention_dropout``, 0 by default (the residual and
+feed-forward dropouts are ``dropout``): its (B, H, V, V) random mask, 9.4 M
+draws a layer at batch 64, was a third of a teacher training step on CPU.
 
 >>> import torch
 >>> fuse = FusionModule(FusionConfig(d_model=8, heads=2, ff=16, layers=1)).eval()
@@ -46,7 +47,8 @@ class FusionConfig:
     heads: int = 4
     ff: int = 150
     layers: int = 2
-    dropout: float = 0.1
+    dropout: float = 0.1            # residual and feed-forward dropout
+    attention_dropout: float = 0.0  # on the attention weights (see the module docstring)
 
 
 def modality_disparity(temporal_tokens: Tensor, spatial_tokens: Tensor) -> Tensor:
@@ -71,12 +73,7 @@ def self_attention(attn: nn.MultiheadAttention, x: Tensor, dropout: float) -> Te
     heads = attn.num_heads
     qkv = F.linear(x, attn.in_proj_weight, attn.in_proj_bias)  # (B, V, 3 d)
     q, k, val = qkv.view(b, v, 3, heads, d // heads).permute(2, 0, 3, 1, 4).unbind(0)  # 3 x (B, H, V, d_h)
-    if dropout > 0:
-        weights = torch.softmax((q * (d // heads) ** -0.5) @ k.transpose(-2, -1), dim=-1)  # (B, H, V, V)
-        keep = torch.empty_like(weights).bernoulli_(1 - dropout)
-        out = (weights * keep) @ val / (1 - dropout)  # (B, H, V, d_h)
-    else:
-        out = F.scaled_dot_product_attention(q, k, val)  # (B, H, V, d_h)
+    out = F.scaled_dot_product_attention(q, k, val, dropout_p=dropout)  # (B, H, V, d_h)
     return attn.out_proj(out.transpose(1, 2).reshape(b, v, d))
 
 
@@ -92,6 +89,7 @@ class FusionModule(nn.Module):
         super().__init__()
         self.embed = nn.Linear(steps, cfg.d_model)
         layer = nn.TransformerEncoderLayer(cfg.d_model, cfg.heads, cfg.ff, cfg.dropout, batch_first=True)
+        layer.self_attn.dropout = cfg.attention_dropout
         self.encoder = nn.TransformerEncoder(layer, cfg.layers, enable_nested_tensor=False)
         self.project = nn.Linear(cfg.d_model, 1)
 

@@ -40,6 +40,11 @@ TARGET_CELL = 1 * GRID_ROWS + GRID_ROWS // 2
 CELL_AGENT = torch.tensor([0 if g == TARGET_CELL else 1 + g for g in range(GRID_CELLS)])
 
 
+# Typical magnitudes of M's features (m/s, rad), as VISUAL_SCALE for S: the convolutions
+# see speeds in tens of m/s and headings in hundredths of a radian otherwise.
+CONTEXT_SCALE = (10.0, 0.1)
+
+
 @dataclass
 class SpatialConfig:
     channels: int = 64      # C
@@ -69,6 +74,7 @@ class SpatialEncoder(nn.Module):
         self.dropout = nn.Dropout(cfg.dropout)
         self.gat = DenseGATv2(cfg.channels, cfg.head_features, heads=cfg.heads)
         self.register_buffer("cell_agent", CELL_AGENT, persistent=False)
+        self.register_buffer("scale", torch.tensor(CONTEXT_SCALE), persistent=False)
         self.out_features = self.gat.out_features
 
     def forward(self, context: Tensor, agent_mask: Tensor) -> Tensor:
@@ -77,7 +83,7 @@ class SpatialEncoder(nn.Module):
         if a != AGENTS:
             raise ValueError(f"spatial encoder expects {AGENTS} agents, got {a}")
         present = agent_mask.to(context.dtype)[:, :, None, None]  # (B, A, 1, 1)
-        quarters = quarter_means(context * present, dim=2)  # (B, Q, A, 2)
+        quarters = quarter_means(context * present / self.scale, dim=2)  # (B, Q, A, 2)
         cells = quarters[:, :, self.cell_agent]  # (B, Q, G, 2)
         grid = cells.reshape(b * QUARTERS, GRID_LANES, GRID_ROWS, f).permute(0, 3, 1, 2)  # (B*Q, 2, 3, 13)
         # A nonlinearity between the convolutions, or the two collapse into one linear map.
