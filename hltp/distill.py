@@ -17,6 +17,11 @@ negative, and without a bound the weight on a negative loss would grow
 without limit. ``learned = False`` is ablation F: ``L = L_stu + L_dis`` with
 fixed equal weights.
 
+The log-variances train at ``log_var_lr_scale`` times the model's learning
+rate (:meth:`KDMDistiller.param_groups`): at the model's rate Adam moves each
+by at most ``lr`` a step, so over the few thousand steps of a CPU budget the
+weights stay near their start and KDM degenerates to fixed weights.
+
 >>> import torch
 >>> total, w = kdm_total(torch.tensor([1.0, 2.0, 3.0, 4.0]), torch.zeros(4))
 >>> round(total.item(), 4)   # 0.5 * (0.5 * 1 + 0.5 * 2) + 0.5 * (0.5 * 3 + 0.5 * 4)
@@ -44,6 +49,7 @@ class KDMConfig:
     learned: bool = True  # False: ablation F, fixed equal weights
     init_log_var: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # v_t, v_m, v_s, v_d
     log_var_bounds: tuple[float, float] = (-6.0, 6.0)
+    log_var_lr_scale: float = 10.0  # the log-variances' learning rate / the model's
 
 
 def kdm_total(parts: Tensor, log_var: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
@@ -115,6 +121,13 @@ class KDMDistiller(Objective):
             self.log_var = nn.Parameter(torch.tensor(cfg.init_log_var, dtype=torch.float32))
         else:
             self.register_parameter("log_var", None)
+
+    def param_groups(self, lr: float) -> list[dict]:
+        """Adam parameter groups: the student at ``lr``, the log-variances at ``lr * log_var_lr_scale``."""
+        groups = [{"params": [p for p in self.model.parameters() if p.requires_grad], "lr": lr}]
+        if self.log_var is not None:
+            groups.append({"params": [self.log_var], "lr": lr * self.cfg.log_var_lr_scale})
+        return groups
 
     def train(self, mode: bool = True) -> "KDMDistiller":
         super().train(mode)

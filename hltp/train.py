@@ -1,7 +1,8 @@
 """Training loop: the paper's recipe, resumable to the step, seeded, DDP-ready.
 
 Adam over every learnable parameter of the objective (the model and, for the
-student, the KDM sigmas), ``CosineAnnealingWarmRestarts`` stepped per batch from
+student, the KDM sigmas, in the groups of ``objective.param_groups`` where it
+has one), ``CosineAnnealingWarmRestarts`` stepped per batch from
 ``lr`` to ``lr_min``, gradient clipping, and per epoch: validation loss and
 RMSE, a row in ``RUN/metrics.csv``, TensorBoard scalars when installed, and an
 atomic checkpoint. Shuffling depends only on ``(seed, epoch)`` and the RNG states
@@ -50,6 +51,14 @@ def objective_weights(objective: nn.Module, model: nn.Module) -> dict[str, float
     return out
 
 
+def param_groups(objective: nn.Module, lr: float) -> list[dict]:
+    """The objective's own Adam groups (``objective.param_groups(lr)``) or one group of all."""
+    own = getattr(objective, "param_groups", None)
+    if own is not None:
+        return own(lr)
+    return [{"params": [p for p in objective.parameters() if p.requires_grad], "lr": lr}]
+
+
 def metrics_csv(history: list[dict[str, Any]]) -> str:
     """The epoch rows as CSV, columns in order of first appearance."""
     columns: list[str] = []
@@ -85,8 +94,9 @@ class Trainer:
         self.local_batch = self.tc.batch_size // env.world
         self.train_idx = subsample(len(train_set), self.tc.max_train_samples, self.tc.seed)
         self.val_idx = subsample(len(val_set), self.tc.max_val_samples, self.tc.seed + 1)
-        params = [p for p in objective.parameters() if p.requires_grad]
-        self.optimizer = torch.optim.Adam(params, lr=self.tc.lr, weight_decay=self.tc.weight_decay)
+        self.optimizer = torch.optim.Adam(param_groups(objective, self.tc.lr), lr=self.tc.lr,
+                                          weight_decay=self.tc.weight_decay)
+        self.clipped = [p for group in self.optimizer.param_groups for p in group["params"]]
         steps = len(EpochBatches(train_set, self.train_idx, self.local_batch, seed=0, epoch=0,
                                  rank=env.rank, world=env.world))
         period = (self.tc.restart_epochs or self.tc.epochs) * steps
@@ -165,7 +175,7 @@ class Trainer:
             self.optimizer.zero_grad(set_to_none=True)
             out.total.backward()
             if tc.grad_clip > 0:
-                nn.utils.clip_grad_norm_(self.optimizer.param_groups[0]["params"], tc.grad_clip)
+                nn.utils.clip_grad_norm_(self.clipped, tc.grad_clip)
             self.optimizer.step()
             self.last_lr = self.scheduler.get_last_lr()[0]  # the rate this step used
             self.scheduler.step()

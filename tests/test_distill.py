@@ -88,6 +88,24 @@ def test_sigmas_in_the_optimizer_once_and_teacher_absent():
     assert sum(p.numel() for p in params) == n_student + 4
 
 
+def test_log_variances_train_at_their_own_learning_rate():
+    from hltp.train import param_groups
+
+    obj = _pair(log_var_lr_scale=10.0)
+    groups = param_groups(obj, 1e-3)
+    assert [g["lr"] for g in groups] == [1e-3, 1e-2]
+    assert groups[1]["params"] == [obj.log_var]
+    assert {id(p) for p in groups[0]["params"]} == {id(p) for p in obj.model.parameters()}
+    # One Adam step moves each log-variance by about its group's rate, the model's by the model's.
+    opt = torch.optim.Adam(groups)
+    before = obj.log_var.detach().clone()
+    obj(random_batch(8, seed=4)).total.backward()
+    opt.step()
+    torch.testing.assert_close((obj.log_var.detach() - before).abs(), torch.full((4,), 1e-2), atol=1e-4, rtol=0)
+    fixed = param_groups(_pair(learned=False), 1e-3)
+    assert len(fixed) == 1 and fixed[0]["lr"] == 1e-3
+
+
 def test_teacher_frozen_in_eval_and_sigmas_learn():
     obj = _pair().train()
     assert obj.model.training
