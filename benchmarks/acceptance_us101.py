@@ -8,6 +8,7 @@ Lane_ID), then trains, each with the paper's recipe (Adam, cosine warm restarts
 - the teacher (3 s history),
 - the student with KDM against that teacher (1.5 s history),
 - the same student without KDM (ablation F: ``objective.kdm.learned=false``),
+- the same student trained alone, without a teacher (the paper's HLTP++(SM)),
 - CS-LSTM (its MSE pre-training takes 5/8 of the epochs, as 5 of its authors' 8),
 
 and evaluates them and constant velocity on the held-out test vehicles. Prints one
@@ -37,11 +38,12 @@ EXCERPT = REPO.parent / "shared" / "data" / "ngsim-us101-excerpt" / "vehicles"
 COLUMNS = "id=Vehicle_ID,time=Global_Time,x=local_x(m),y=local_y(m)"
 LANE_WIDTH_M = 3.66  # 12 ft
 
-ROWS = [  # (name, kind, extra overrides, teacher)
-    ("teacher", "teacher", [], None),
-    ("student (KDM)", "student", [], "teacher"),
-    ("student w/o KDM (F)", "student", ["objective.kdm.learned=false"], "teacher"),
-    ("CS-LSTM", "cslstm", [], None),
+ROWS = [  # (name, run folder, kind, extra overrides, teacher's run folder)
+    ("teacher", "teacher", "teacher", [], None),
+    ("student (KDM)", "student", "student", [], "teacher"),
+    ("student w/o KDM (F)", "student_nokdm", "student", ["objective.kdm.learned=false"], "teacher"),
+    ("student alone (SM)", "student_alone", "student", [], None),
+    ("CS-LSTM", "cslstm", "cslstm", [], None),
 ]
 
 
@@ -53,10 +55,6 @@ def prepare(out: Path) -> Path:
     if code != 0:
         raise SystemExit(code)
     return data
-
-
-def run_dir(out: Path, name: str) -> Path:
-    return out / (name.split(" ")[0].lower().replace("-", "") + ("_nokdm" if "(F)" in name else ""))
 
 
 def main() -> None:
@@ -77,17 +75,17 @@ def main() -> None:
     data = prepare(out)
     ecfg = EvalConfig(max_samples=args.eval_samples, seed=args.seed)
     results = []
-    for name, kind, extra, teacher in ROWS:
+    for name, folder, kind, extra, teacher in ROWS:
         if args.only and kind not in args.only:
             continue
-        run = run_dir(out, name)
+        run = out / folder
         overrides = [f"train.max_train_samples={args.train_samples}", f"train.lr={args.lr}",
                      f"train.max_val_samples={args.val_samples}", *extra]
         if kind == "cslstm":  # CS-LSTM's MSE pre-training, scaled to the epoch budget (5 of 8)
             overrides.append(f"objective.loss.pretrain_epochs={max(1, round(args.epochs * 5 / 8))}")
         start = time.perf_counter()
         train(TrainRequest(kind=kind, data=str(data), out=str(run), overrides=overrides,
-                           teacher=str(run_dir(out, teacher)) if teacher else None,
+                           teacher=str(out / teacher) if teacher else None,
                            epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
                            resume=(run / "checkpoint.pt").exists()))
         rows = read_metrics_csv(run / "metrics.csv")
