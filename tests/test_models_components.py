@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -9,7 +11,7 @@ import torch
 from hltp.models.decoder import RHO_MAX, SIGMA_MIN, DecoderConfig, MultimodalDecoder, gaussian_params, maneuver_codes
 from hltp.models.fusion import FusionConfig, FusionModule, modality_disparity, self_attention
 from hltp.models.graph_attention import DenseGATv2
-from hltp.models.spatial import CELL_AGENT, TARGET_CELL, SpatialConfig, SpatialEncoder, quarter_means
+from hltp.models.spatial import CELL_AGENT, CONTEXT_SCALE, TARGET_CELL, SpatialConfig, SpatialEncoder, quarter_means
 from hltp.models.temporal import TemporalConfig, TemporalEncoder, quarter_ends
 from hltp.models.visual_pooling import VISUAL_SCALE, pooled_visual
 
@@ -193,6 +195,21 @@ def test_spatial_grid_puts_the_target_in_its_own_cell():
         ctx3 = ctx.clone()
         ctx3[0, 1 + 1 * 13 + 7] += 1.0  # a present neighbour's context does too
         assert not torch.allclose(enc(ctx3, with_leader), enc(ctx, with_leader))
+
+
+def test_spatial_encoder_reads_context_in_model_units():
+    # The encoder on M equals the same weights on M / CONTEXT_SCALE with the scaling undone.
+    torch.manual_seed(13)
+    enc = SpatialEncoder(SpatialConfig(channels=4, heads=1, head_features=3)).eval()
+    ctx = torch.randn(2, 40, 8, 2) * torch.tensor([10.0, 0.05])
+    mask = torch.rand(2, 40) < 0.5
+    mask[:, 0] = True
+    with torch.no_grad():
+        base = enc(ctx, mask)
+        unit = copy.deepcopy(enc)
+        unit.scale.fill_(1.0)
+        torch.testing.assert_close(unit(ctx / torch.tensor(CONTEXT_SCALE), mask), base, atol=1e-6, rtol=0)
+        assert not torch.allclose(unit(ctx, mask), base)
 
 
 def test_temporal_encoder_ignores_absent_agents():
