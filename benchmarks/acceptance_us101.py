@@ -86,6 +86,7 @@ def main() -> None:
         start = time.perf_counter()
         train(TrainRequest(kind=kind, data=str(data), out=str(run), overrides=overrides,
                            teacher=str(out / teacher) if teacher else None,
+                           alone=kind == "student" and teacher is None,
                            epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
                            resume=(run / "checkpoint.pt").exists()))
         rows = read_metrics_csv(run / "metrics.csv")

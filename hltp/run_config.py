@@ -92,7 +92,7 @@ class RunConfig:
     model: dict[str, Any]                                  # to_dict of the model config
     objective: dict[str, Any] = field(default_factory=dict)  # to_dict of the objective config
     data: dict[str, Any] = field(default_factory=dict)     # dir, hash, hist_len, fut_len
-    teacher: dict[str, Any] = field(default_factory=dict)  # run folder of the frozen teacher
+    teacher: dict[str, Any] = field(default_factory=dict)  # {"run": frozen teacher} or {"alone": True}
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "train": to_dict(self.train), "model": self.model,

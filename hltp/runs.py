@@ -62,6 +62,7 @@ class TrainRequest:
     data: str
     out: str
     teacher: str | None = None
+    alone: bool = False  # a student without a teacher (--no-teacher): no distillation
     config_file: str | None = None
     overrides: list[str] = field(default_factory=list)
     epochs: int | None = None
@@ -82,11 +83,14 @@ def _check_out_dir(out: Path, resume: bool) -> None:
 
 
 def _build_objective(registry, kind: str, objective_cfg, model: nn.Module, teacher_run: str | None,
-                     fut_len_check) -> nn.Module:
+                     alone: bool, fut_len_check) -> nn.Module:
     teacher = None
-    if kind == "student":
+    if alone and (kind != "student" or teacher_run):
+        raise UserError("--no-teacher trains a student alone: it takes no --teacher and only kind student")
+    if kind == "student" and not alone:
         if not teacher_run:
-            raise UserError("training a student needs --teacher RUN (a trained teacher run folder)")
+            raise UserError("training a student needs --teacher RUN (a trained teacher run folder), "
+                            "or --no-teacher to train it alone without distillation")
         teacher, _, teacher_cfg = load_run_model(teacher_run, registry=registry,
                                                  expected_kind="teacher", role="--teacher")
         fut_len_check(teacher_cfg)
@@ -115,6 +119,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         model_cfg = from_dict(type(registry.default_config(req.kind)), cfg.model)
         objective_cfg = from_dict(type(registry.default_objective_config(req.kind)), cfg.objective)
         teacher_run = cfg.teacher.get("run")
+        alone = bool(cfg.teacher.get("alone", False))
     else:
         flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device}
         train_cfg = resolve_train_config(req.config_file, req.overrides, flags)
@@ -122,10 +127,10 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
                                     req.overrides)
         objective_cfg = resolve_section("objective", registry.default_objective_config(req.kind),
                                         req.config_file, req.overrides)
-        teacher_run = req.teacher
+        teacher_run, alone = req.teacher, req.alone
+        teacher = {"run": str(Path(teacher_run).resolve())} if teacher_run else {"alone": True} if alone else {}
         cfg = RunConfig(kind=req.kind, train=train_cfg, model=to_dict(model_cfg),
-                        objective=to_dict(objective_cfg),
-                        teacher={"run": str(Path(teacher_run).resolve())} if teacher_run else {})
+                        objective=to_dict(objective_cfg), teacher=teacher)
 
     data = data if data is not None else open_data(req.data)
     manifest = data.manifest
@@ -142,7 +147,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     env = env or init_distributed(cfg.train.device)
     ck.seed_everything(cfg.train.seed)  # identical initial weights on every rank
     model = registry.build_model(req.kind, model_cfg)
-    objective = _build_objective(registry, req.kind, objective_cfg, model, teacher_run,
+    objective = _build_objective(registry, req.kind, objective_cfg, model, teacher_run, alone,
                                  lambda tcfg: check_data_fits(manifest, tcfg, f"--teacher {teacher_run}"))
     ck.seed_everything(cfg.train.seed + 1 + env.rank)  # dropout streams differ per rank
     trainer = Trainer(cfg, model, objective, train_set, val_set, out, env, resume=resume_ckpt)

@@ -120,3 +120,30 @@ def test_cuda_asked_for_without_cuda_is_a_clear_error(datasets, capsys, tmp_path
     fails_cleanly(["train", "cslstm", "--data", str(datasets / "prep"), "--out", str(out),
                    "--device", "cuda"], capsys, "CUDA is not available")
     assert not out.exists()
+
+
+def test_student_needs_a_teacher_or_no_teacher(datasets, cslstm_run, capsys, tmp_path):
+    data = str(datasets / "prep")
+    fails_cleanly(["train", "student", "--data", data, "--out", str(tmp_path / "s")], capsys,
+                  "or --no-teacher to train it alone")
+    fails_cleanly(["train", "student", "--data", data, "--out", str(tmp_path / "s"), "--no-teacher",
+                   "--teacher", str(cslstm_run)], capsys, "--no-teacher trains a student alone")
+    fails_cleanly(["train", "cslstm", "--data", data, "--out", str(tmp_path / "c"), "--no-teacher"],
+                  capsys, "only kind student")
+    assert not (tmp_path / "s").exists() and not (tmp_path / "c").exists()
+
+
+def test_student_trains_alone_with_no_teacher(datasets, tmp_path):
+    run = tmp_path / "alone"
+    tiny = ["--set", "model.hidden=8", "--set", "model.encoding=8", "--set", "model.decoder.hidden=8",
+            "--set", "train.max_train_samples=32", "--set", "train.max_val_samples=32",
+            "--set", "train.progress=false"]
+    assert cli.main(["train", "student", "--data", str(datasets / "prep"), "--out", str(run),
+                     "--no-teacher", "--epochs", "1", "--batch-size", "16", *tiny]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["teacher"] == {"alone": True}
+    header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert "train_traj" in header and not any(c.startswith("train_dis") for c in header)
+    # A resumed run keeps training alone (no --teacher needed).
+    assert cli.main(["train", "student", "--data", str(datasets / "prep"), "--out", str(run),
+                     "--resume", "--epochs", "2"]) == 0

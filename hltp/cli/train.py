@@ -20,7 +20,9 @@ def register(subparsers) -> None:
     p.add_argument("kind", choices=["teacher", "student", "cslstm"], help="what to train")
     p.add_argument("--data", required=True, help="prepared dataset folder ('hltp prepare --out')")
     p.add_argument("--out", required=True, metavar="RUN", help="run folder to create (or resume)")
-    p.add_argument("--teacher", metavar="RUN", help="trained teacher run (required for a student)")
+    p.add_argument("--teacher", metavar="RUN", help="trained teacher run (a student needs one, unless --no-teacher)")
+    p.add_argument("--no-teacher", action="store_true",
+                   help="train a student alone, without distillation (the paper's HLTP++(SM))")
     p.add_argument("--config", metavar="FILE.toml",
                    help="TOML with [train], [model] and [objective] tables over the defaults")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from hltp.runs import TrainRequest, train
 
     history = train(TrainRequest(
-        kind=args.kind, data=args.data, out=args.out, teacher=args.teacher,
+        kind=args.kind, data=args.data, out=args.out, teacher=args.teacher, alone=args.no_teacher,
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
     ))
