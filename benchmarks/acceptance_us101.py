@@ -2,8 +2,8 @@
 
 Prepares ``../shared/data/ngsim-us101-excerpt`` with a 70/10/20 split by vehicle
 (lanes inferred from the lateral position, 12 ft lanes, since the excerpt has no
-Lane_ID), then trains, each with the paper's recipe (Adam, cosine warm restarts
-1e-3 -> 1e-5, batch 256) and the same epochs and training-sample budget:
+Lane_ID), then trains, each with Adam and one cosine from ``--lr`` down to 1e-5,
+the same epochs and the same training-sample budget:
 
 - the teacher (3 s history),
 - the student with KDM against that teacher (1.5 s history),
@@ -15,7 +15,11 @@ and evaluates them and constant velocity on the held-out test vehicles. Prints o
 table (RMSE at 1-5 s on the most likely predicted maneuver, training samples/s,
 wall time per epoch) and writes it as ``OUT/acceptance.md`` and ``.json``.
 
-    python benchmarks/acceptance_us101.py --out runs/acceptance --epochs 3 --train-samples 20000
+    python benchmarks/acceptance_us101.py --out runs/acceptance   # the defaults: about 45 min on 2 cores
+
+The defaults are the budget of the README's table: 3 epochs over all training
+samples, batch 64 at lr 2e-3 (more steps than the paper's batch 256 at 1e-3 in
+the same CPU time).
 
 Reruns resume or reuse finished runs (the prepared data is a cache hit).
 """
@@ -61,10 +65,10 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="runs/acceptance_us101")
     p.add_argument("--epochs", type=int, default=3)
-    p.add_argument("--train-samples", type=int, default=20000, help="per epoch, 0 = all")
-    p.add_argument("--val-samples", type=int, default=4000)
-    p.add_argument("--batch-size", type=int, default=256)
-    p.add_argument("--lr", type=float, default=1e-3, help="initial learning rate (paper: 1e-3)")
+    p.add_argument("--train-samples", type=int, default=0, help="per epoch, 0 = all")
+    p.add_argument("--val-samples", type=int, default=2000)
+    p.add_argument("--batch-size", type=int, default=64, help="(paper: 256)")
+    p.add_argument("--lr", type=float, default=2e-3, help="initial learning rate (paper: 1e-3)")
     p.add_argument("--eval-samples", type=int, default=0,
                    help="score a seeded subset of the test split of this size (0 = all)")
     p.add_argument("--seed", type=int, default=0)
