@@ -48,7 +48,7 @@ class DemoConfig:
     epochs: int = 3
     batch_size: int = 32
     lr: float = 3e-3
-    max_train_samples: int = 1500
+    max_train_samples: int = 8000
     max_val_samples: int = 500
     max_eval_samples: int = 2000
     progress: bool = True
