@@ -133,6 +133,11 @@ class Trainer:
             raise UserError(f"{path}: written by {len(ranks)} process(es); resume with the same "
                             f"number, not {self.env.world}")
         ck.load_state(self.objective, ckpt["objective"], "objective", path)
+        saved_groups = len(ckpt["optimizer"]["param_groups"])
+        if saved_groups != len(self.optimizer.param_groups):
+            raise UserError(f"{path}: its optimizer has {saved_groups} parameter group(s), this "
+                            f"version trains {len(self.optimizer.param_groups)}; it cannot be "
+                            "resumed, only evaluated")
         self.optimizer.load_state_dict(ckpt["optimizer"])
         self.scheduler.load_state_dict(ckpt["scheduler"])
         self.epoch, self.step_in_epoch = ckpt["epoch"], ckpt["step_in_epoch"]

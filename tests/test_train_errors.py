@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 
 from hltp import cli
 from hltp.checkpoint import save_checkpoint
@@ -133,13 +134,15 @@ def test_student_needs_a_teacher_or_no_teacher(datasets, cslstm_run, capsys, tmp
     assert not (tmp_path / "s").exists() and not (tmp_path / "c").exists()
 
 
+TINY_STUDENT = ["--set", "model.hidden=8", "--set", "model.encoding=8", "--set", "model.decoder.hidden=8",
+                "--set", "train.max_train_samples=32", "--set", "train.max_val_samples=32",
+                "--set", "train.progress=false"]
+
+
 def test_student_trains_alone_with_no_teacher(datasets, tmp_path):
     run = tmp_path / "alone"
-    tiny = ["--set", "model.hidden=8", "--set", "model.encoding=8", "--set", "model.decoder.hidden=8",
-            "--set", "train.max_train_samples=32", "--set", "train.max_val_samples=32",
-            "--set", "train.progress=false"]
     assert cli.main(["train", "student", "--data", str(datasets / "prep"), "--out", str(run),
-                     "--no-teacher", "--epochs", "1", "--batch-size", "16", *tiny]) == 0
+                     "--no-teacher", "--epochs", "1", "--batch-size", "16", *TINY_STUDENT]) == 0
     config = json.loads((run / "config.json").read_text())
     assert config["teacher"] == {"alone": True}
     header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
@@ -147,3 +150,17 @@ def test_student_trains_alone_with_no_teacher(datasets, tmp_path):
     # A resumed run keeps training alone (no --teacher needed).
     assert cli.main(["train", "student", "--data", str(datasets / "prep"), "--out", str(run),
                      "--resume", "--epochs", "2"]) == 0
+
+
+def test_checkpoint_with_other_optimizer_groups_is_refused(datasets, capsys, tmp_path):
+    run = tmp_path / "groups"
+    assert cli.main(["train", "student", "--data", str(datasets / "prep"), "--out", str(run),
+                     "--no-teacher", "--epochs", "1", "--batch-size", "16", *TINY_STUDENT]) == 0
+    payload = torch.load(run / "checkpoint.pt", weights_only=False)
+    groups = payload["optimizer"]["param_groups"]
+    groups.append(dict(groups[0], params=[]))  # as if written by a version with another grouping
+    save_checkpoint(run / "checkpoint.pt", payload)
+    before = (run / "checkpoint.pt").read_bytes()
+    fails_cleanly(["train", "student", "--data", str(datasets / "prep"), "--out", str(run), "--resume",
+                   "--epochs", "2"], capsys, "parameter group(s), this version trains 1")
+    assert (run / "checkpoint.pt").read_bytes() == before
