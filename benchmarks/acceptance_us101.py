@@ -7,8 +7,10 @@ the same epochs and the same training-sample budget:
 
 - the teacher (3 s history),
 - the student with KDM against that teacher (1.5 s history),
-- the same student without KDM (ablation F: ``objective.kdm.learned=false``),
-- the same student trained alone, without a teacher (the paper's HLTP++(SM)),
+- the same student without KDM (the paper's ablation F, HLTP++(SM)): trained alone,
+  without a teacher,
+- the same student distilled with fixed equal weights (``objective.kdm.learned=false``:
+  the modulation alone ablated),
 - CS-LSTM (its MSE pre-training takes 5/8 of the epochs, as 5 of its authors' 8),
 
 and evaluates them and constant velocity on the held-out test vehicles. Prints one
@@ -45,8 +47,8 @@ LANE_WIDTH_M = 3.66  # 12 ft
 ROWS = [  # (name, run folder, kind, extra overrides, teacher's run folder)
     ("teacher", "teacher", "teacher", [], None),
     ("student (KDM)", "student", "student", [], "teacher"),
-    ("student w/o KDM (F)", "student_nokdm", "student", ["objective.kdm.learned=false"], "teacher"),
-    ("student alone (SM)", "student_alone", "student", [], None),
+    ("student w/o KDM (F, alone)", "student_alone", "student", [], None),
+    ("student, fixed KDM weights", "student_fixed", "student", ["objective.kdm.learned=false"], "teacher"),
     ("CS-LSTM", "cslstm", "cslstm", [], None),
 ]
 

@@ -14,8 +14,10 @@ the student's supervised losses (:mod:`hltp.objectives`) and ``L_dis_traj``,
 The sigmas are learned as log-variances ``v = log s^2`` (so ``1/(2 s^2) =
 exp(-v)/2`` and ``log s = v/2``), clamped to ``log_var_bounds``: the NLL can be
 negative, and without a bound the weight on a negative loss would grow
-without limit. ``learned = False`` is ablation F: ``L = L_stu + L_dis`` with
-fixed equal weights.
+without limit. ``learned = False`` keeps the distillation with fixed equal
+weights, ``L = L_stu + L_dis``: the modulation alone ablated. The paper's
+ablation F, the student without KDM (HLTP++(SM)), learns from no teacher at all
+(``hltp train student --no-teacher``).
 
 The log-variances train at ``log_var_lr_scale`` times the model's learning
 rate (:meth:`KDMDistiller.param_groups`): at the model's rate Adam moves each
@@ -46,7 +48,7 @@ SIGMAS = ("t", "m", "s", "d")
 
 @dataclass
 class KDMConfig:
-    learned: bool = True  # False: ablation F, fixed equal weights
+    learned: bool = True  # False: fixed equal weights (the modulation ablated)
     init_log_var: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # v_t, v_m, v_s, v_d
     log_var_bounds: tuple[float, float] = (-6.0, 6.0)
     log_var_lr_scale: float = 10.0  # the log-variances' learning rate / the model's

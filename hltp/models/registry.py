@@ -9,8 +9,9 @@ learnable parameter of training:
 
 - ``teacher``: ``L_traj + L_man + L_st``.
 - ``student``: with a ``teacher`` given, KDM distillation against it
-  (:class:`hltp.distill.KDMDistiller`; ``cfg.kdm.learned = False`` is ablation
-  F, fixed equal weights); without one, the plain ``L_traj + L_man``.
+  (:class:`hltp.distill.KDMDistiller`; ``cfg.kdm.learned = False`` for fixed
+  equal weights); without one, the plain ``L_traj + L_man`` (the paper's
+  ablation F, HLTP++(SM)).
 - ``cslstm``: CS-LSTM's schedule: ``cfg.loss.pretrain_epochs`` (default 5)
   epochs of trajectory MSE, then ``L_traj + L_man`` with cross-entropy
   maneuver loss. The trainer must call ``objective.set_epoch(epoch)`` at the
