@@ -128,9 +128,12 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         objective_cfg = resolve_section("objective", registry.default_objective_config(req.kind),
                                         req.config_file, req.overrides)
         teacher_run, alone = req.teacher, req.alone
-        teacher = {"run": str(Path(teacher_run).resolve())} if teacher_run else {"alone": True} if alone else {}
+        if teacher_run:
+            teacher_entry = {"run": str(Path(teacher_run).resolve())}
+        else:
+            teacher_entry = {"alone": True} if alone else {}
         cfg = RunConfig(kind=req.kind, train=train_cfg, model=to_dict(model_cfg),
-                        objective=to_dict(objective_cfg), teacher=teacher)
+                        objective=to_dict(objective_cfg), teacher=teacher_entry)
 
     data = data if data is not None else open_data(req.data)
     manifest = data.manifest

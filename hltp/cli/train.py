@@ -20,7 +20,8 @@ def register(subparsers) -> None:
     p.add_argument("kind", choices=["teacher", "student", "cslstm"], help="what to train")
     p.add_argument("--data", required=True, help="prepared dataset folder ('hltp prepare --out')")
     p.add_argument("--out", required=True, metavar="RUN", help="run folder to create (or resume)")
-    p.add_argument("--teacher", metavar="RUN", help="trained teacher run (a student needs one, unless --no-teacher)")
+    p.add_argument("--teacher", metavar="RUN",
+                   help="trained teacher run (a student needs one, unless --no-teacher)")
     p.add_argument("--no-teacher", action="store_true",
                    help="train a student alone, without distillation (the paper's HLTP++(SM))")
     p.add_argument("--config", metavar="FILE.toml",
