@@ -117,3 +117,22 @@ def assert_forward_maneuver_is_gt_mode(model: torch.nn.Module, n_lon: int, multi
     assert one.aux.keys() == full.aux.keys()
     for key in full.aux:
         torch.testing.assert_close(one.aux[key], full.aux[key], atol=1e-7, rtol=0)
+
+
+def assert_batched_equals_each_alone(model: torch.nn.Module, batch: TrajBatch) -> None:
+    """Each sample's prediction in ``batch`` equals its prediction in a batch of one."""
+    with torch.no_grad():
+        both = model(batch)
+        for s in range(len(batch)):
+            alone = model(batch.index(slice(s, s + 1)))
+            torch.testing.assert_close(both.traj[s:s + 1], alone.traj, atol=1e-6, rtol=1e-6)
+            torch.testing.assert_close(both.lat_prob[s:s + 1], alone.lat_prob, atol=1e-6, rtol=0)
+            torch.testing.assert_close(both.lon_prob[s:s + 1], alone.lon_prob, atol=1e-6, rtol=0)
+
+
+def assert_valid_variant_prediction(pred, batch_size: int, changes: dict) -> None:
+    """:func:`assert_valid_prediction` for a model built with config ``changes`` (n_lon, multimodal)."""
+    multimodal = changes.get("multimodal", True)
+    n_lon = changes.get("n_lon", 2)
+    assert_valid_prediction(pred, batch_size, 3 * n_lon if multimodal else 1,
+                            n_lat=3 if multimodal else None, n_lon=n_lon)

@@ -6,8 +6,9 @@ import dataclasses
 
 import pytest
 import torch
-from model_batches import (assert_every_parameter_learns, assert_forward_maneuver_is_gt_mode,
-                           assert_valid_prediction, random_batch,
+from model_batches import (assert_batched_equals_each_alone, assert_every_parameter_learns,
+                           assert_forward_maneuver_is_gt_mode, assert_valid_prediction,
+                           assert_valid_variant_prediction, random_batch,
                            with_absent_agents_scrambled)
 
 from hltp.config import from_dict, to_dict
@@ -48,10 +49,7 @@ def test_variant_predicts_valid_distributions_and_learns(name):
     model = small(**changes)
     batch = random_batch(3, n_lon=changes.get("n_lon", 2))
     pred = model(batch)
-    multimodal = changes.get("multimodal", True)
-    n_lon = changes.get("n_lon", 2)
-    assert_valid_prediction(pred, 3, 3 * n_lon if multimodal else 1,
-                            n_lat=3 if multimodal else None, n_lon=n_lon)
+    assert_valid_variant_prediction(pred, 3, changes)
     has_st = changes.get("spatial_encoder", True) and changes.get("fusion", True)
     assert ("st_loss" in pred.aux) == has_st
     if has_st:
@@ -62,14 +60,7 @@ def test_variant_predicts_valid_distributions_and_learns(name):
 @pytest.mark.parametrize("name", ["full", "C_no_fusion"])
 def test_two_scenes_batched_equal_each_alone(name):
     model = small(**VARIANTS[name]).eval()
-    batch = random_batch(2, seed=3)
-    with torch.no_grad():
-        both = model(batch)
-        for s in range(2):
-            alone = model(batch.index(slice(s, s + 1)))
-            torch.testing.assert_close(both.traj[s:s + 1], alone.traj, atol=1e-6, rtol=1e-6)
-            torch.testing.assert_close(both.lat_prob[s:s + 1], alone.lat_prob, atol=1e-6, rtol=0)
-            torch.testing.assert_close(both.lon_prob[s:s + 1], alone.lon_prob, atol=1e-6, rtol=0)
+    assert_batched_equals_each_alone(model, random_batch(2, seed=3))
 
 
 def test_absent_agents_change_nothing():
