@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hltp.io import atomic_open
 from hltp.models.output import MU_X, MU_Y, RHO, SIGMA_X, SIGMA_Y, Prediction
 
 
@@ -26,6 +27,19 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig, out: str | Path) -> Path:
+    """Write ``fig`` to ``out`` atomically (format from the suffix, PNG by default) and close it."""
+    plt = _pyplot()
+    out = Path(out)
+    try:
+        fig.tight_layout()
+        with atomic_open(out, "wb") as f:
+            fig.savefig(f, format=out.suffix.lstrip(".") or "png", dpi=110)
+    finally:
+        plt.close(fig)
+    return out
 
 
 def read_metrics_csv(path: str | Path) -> list[dict[str, float]]:
@@ -55,12 +69,7 @@ def plot_training_curves(runs: dict[str, str | Path], out: str | Path) -> Path:
     for ax in (ax_loss, ax_rmse):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def mixture_density(pred: Prediction, i: int, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -108,9 +117,4 @@ def plot_predictions(predictions: dict[str, Prediction], hist: torch.Tensor, fut
         ax.set_title(f"sample {i} (heat map: {names[0]} mixture)", fontsize=8)
     axes[-1, 0].set(xlabel="longitudinal y (m)")
     axes[0, 0].legend(fontsize=7, loc="upper left", ncol=2 + len(names))
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)

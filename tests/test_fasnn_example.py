@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "fasnn_sinusoids.py"
 
@@ -21,15 +22,6 @@ def example():
     spec.loader.exec_module(module)
     yield module
     del sys.modules[spec.name]
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny tensors: on a shared 2-core machine intra-op threads only add waiting."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def test_task_data_has_the_stated_frequencies(example) -> None:

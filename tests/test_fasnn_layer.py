@@ -9,17 +9,9 @@ import pytest
 import torch
 
 from fasnn import FASNN, FlatStep
+from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny tensors: on a shared 2-core machine intra-op threads only add waiting."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def loop_of_steps(layer: FASNN, x: torch.Tensor):
