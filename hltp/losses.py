@@ -8,11 +8,9 @@ Reductions: ``"none"`` keeps the per-element values (masked steps are 0),
 ``"sum"`` adds the valid ones, ``"mean"`` divides that sum by the number of
 valid elements (at least 1, so an all-masked batch gives 0, not NaN).
 
-Bivariate-Gaussian negative log-likelihood of ``(x, y)`` per step, with
-``dx = x - mu_x``, ``dy = y - mu_y``, ``q = 1 - rho^2``::
-
-    z   = dx^2/sigma_x^2 + dy^2/sigma_y^2 - 2 rho dx dy / (sigma_x sigma_y)
-    NLL = log(2 pi) + log sigma_x + log sigma_y + 1/2 log q + z / (2 q)
+The bivariate-Gaussian NLL of ``(x, y)`` per step is ``-log p`` with the one
+density of :mod:`hltp.density` (its floors included), which metrics and plots
+use too.
 
 >>> import torch
 >>> traj = torch.tensor([[[0.0, 0.0, 1.0, 1.0, 0.0]]])       # (B=1, T_f=1, 5)
@@ -23,21 +21,16 @@ Bivariate-Gaussian negative log-likelihood of ``(x, y)`` per step, with
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 import torch
 from torch import Tensor
 
-from hltp.models.output import MU_X, MU_Y, RHO, SIGMA_X, SIGMA_Y
+from hltp.density import bivariate_log_prob
 
 Reduction = Literal["none", "sum", "mean"]
 ManeuverLoss = Literal["mse", "ce", "bce"]
 
-LOG_2PI = math.log(2.0 * math.pi)
-# Floors that keep the NLL finite when a model drives sigma to 0 or |rho| to 1.
-SIGMA_MIN = 1e-6
-RHO_MAX = 1.0 - 1e-6
 PROB_MIN = 1e-12
 
 
@@ -58,23 +51,6 @@ def reduce(values: Tensor, mask: Tensor | None, reduction: Reduction) -> Tensor:
     if reduction == "mean":
         return total / mask.sum().clamp_min(1.0)
     raise ValueError(f"unknown reduction {reduction!r}")
-
-
-def bivariate_log_prob(traj: Tensor, target: Tensor) -> Tensor:
-    """Log-density of ``target`` (..., 2) under the Gaussians ``traj`` (..., 5) -> (...).
-
-    Sigmas are floored at :data:`SIGMA_MIN` and ``|rho|`` capped at
-    :data:`RHO_MAX`; ``1 - rho^2`` is formed as ``(1 - rho)(1 + rho)``, which
-    keeps its relative precision when ``|rho|`` is close to 1.
-    """
-    sx = traj[..., SIGMA_X].clamp_min(SIGMA_MIN)
-    sy = traj[..., SIGMA_Y].clamp_min(SIGMA_MIN)
-    rho = traj[..., RHO].clamp(-RHO_MAX, RHO_MAX)
-    ux = (target[..., 0] - traj[..., MU_X]) / sx
-    uy = (target[..., 1] - traj[..., MU_Y]) / sy
-    q = (1.0 - rho) * (1.0 + rho)
-    z = ux * ux + uy * uy - 2.0 * rho * ux * uy
-    return -(LOG_2PI + torch.log(sx) + torch.log(sy) + 0.5 * torch.log(q) + 0.5 * z / q)
 
 
 def bivariate_nll(

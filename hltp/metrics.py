@@ -33,17 +33,16 @@ or N samples spread over several ranks (``all_reduce`` sums the state).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
-from hltp.models.output import MU_X, MU_Y, RHO, SIGMA_X, SIGMA_Y, Prediction
+from hltp.losses import mixture_nll
+from hltp.models.output import Prediction
 
 FUTURE_PERIOD_S = 0.2  # future points are 5 Hz
 HORIZONS_S = (1, 2, 3, 4, 5)
-LOG_2PI = math.log(2.0 * math.pi)
 
 
 def horizon_steps(horizons_s=HORIZONS_S, period_s: float = FUTURE_PERIOD_S) -> list[int]:
@@ -54,22 +53,6 @@ def horizon_steps(horizons_s=HORIZONS_S, period_s: float = FUTURE_PERIOD_S) -> l
 def squared_error(pred_xy: Tensor, fut: Tensor) -> Tensor:
     """(B, T_f) squared Euclidean error of a (B, T_f, 2) prediction."""
     return (pred_xy - fut).pow(2).sum(-1)
-
-
-def bivariate_nll(traj: Tensor, fut: Tensor) -> Tensor:
-    """(B, M, T_f) negative log density of ``fut`` (B, T_f, 2) under each mode's Gaussian."""
-    dx = fut[:, None, :, 0] - traj[..., MU_X]  # (B, M, T_f)
-    dy = fut[:, None, :, 1] - traj[..., MU_Y]
-    sx, sy, rho = traj[..., SIGMA_X], traj[..., SIGMA_Y], traj[..., RHO]
-    one_minus_r2 = 1.0 - rho.pow(2)
-    z = (dx / sx).pow(2) + (dy / sy).pow(2) - 2.0 * rho * dx * dy / (sx * sy)
-    return 0.5 * z / one_minus_r2 + torch.log(sx * sy) + 0.5 * torch.log(one_minus_r2) + LOG_2PI
-
-
-def mixture_nll(pred: Prediction, fut: Tensor) -> Tensor:
-    """(B, T_f) per-step NLL of the mode mixture weighted by ``pred.mode_prob``."""
-    log_p = torch.log(pred.mode_prob.clamp_min(1e-30))  # (B, M)
-    return -torch.logsumexp(log_p[:, :, None] - bivariate_nll(pred.traj, fut), dim=1)
 
 
 def _cpu64(t: Tensor | None) -> Tensor | None:
@@ -127,7 +110,7 @@ class TrajectoryMetrics:
         s.fde_sum += fde.min(1).values[has].sum()
         s.n_samples += has.sum()
 
-        s.nll_sum += torch.where(valid_step, mixture_nll(pred, fut), 0.0).sum()
+        s.nll_sum += mixture_nll(pred.traj, probs, fut, mask, reduction="sum")
 
         if pred.lat_prob is not None and pred.lon_prob is not None and lat is not None:
             n_lat = pred.lat_prob.shape[1]

@@ -17,7 +17,8 @@ import numpy as np
 import torch
 
 from hltp.io import atomic_open
-from hltp.models.output import MU_X, MU_Y, RHO, SIGMA_X, SIGMA_Y, Prediction
+from hltp.density import bivariate_log_prob
+from hltp.models.output import Prediction
 
 
 def _pyplot():
@@ -75,19 +76,15 @@ def plot_training_curves(runs: dict[str, str | Path], out: str | Path) -> Path:
 def mixture_density(pred: Prediction, i: int, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """(len(ys), len(xs)) mixture density of sample ``i``, summed over future steps.
 
-    ``xs`` are lateral and ``ys`` longitudinal grid coordinates in metres.
+    ``xs`` are lateral and ``ys`` longitudinal grid coordinates in metres; the
+    density is :func:`hltp.density.bivariate_log_prob`'s, in float64.
     """
-    traj = pred.traj[i].detach().double().cpu().numpy()  # (M, T_f, 5)
-    w = pred.mode_prob[i].detach().double().cpu().numpy()  # (M,)
+    traj = pred.traj[i].detach().double().cpu()  # (M, T_f, 5)
+    w = pred.mode_prob[i].detach().double().cpu()  # (M,)
     gx, gy = np.meshgrid(xs, ys)  # (Y, X)
-    dens = np.zeros_like(gx)
-    for m in range(traj.shape[0]):
-        for t in range(traj.shape[1]):
-            mx, my, sx, sy, r = (traj[m, t, k] for k in (MU_X, MU_Y, SIGMA_X, SIGMA_Y, RHO))
-            dx, dy = (gx - mx) / sx, (gy - my) / sy
-            z = (dx**2 + dy**2 - 2 * r * dx * dy) / (1 - r**2)
-            dens += w[m] * np.exp(-0.5 * z) / (2 * np.pi * sx * sy * np.sqrt(1 - r**2))
-    return dens
+    grid = torch.from_numpy(np.stack([gx, gy], axis=-1)).double()  # (Y, X, 2)
+    log_p = bivariate_log_prob(traj[:, :, None, None], grid)  # (M, T_f, Y, X)
+    return (w[:, None, None, None] * log_p.exp()).sum((0, 1)).numpy()
 
 
 def plot_predictions(predictions: dict[str, Prediction], hist: torch.Tensor, fut: torch.Tensor,
