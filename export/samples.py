@@ -16,13 +16,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hltp.data.batch import AGENTS, GRID_CELLS, GRID_ROWS, TrajBatch
+from hltp.data.batch import AGENTS, GRID_CELLS, TARGET_CELL, TrajBatch
 from hltp.errors import UserError
 
 HIST_STEPS = 16
 FUT_STEPS = 25
 STEP_S = 0.2  # 5 Hz
-TARGET_CELL = GRID_ROWS + GRID_ROWS // 2  # own lane, own row: always empty
 
 
 def synthetic_batch(size: int, *, hist_steps: int = HIST_STEPS, fut_steps: int = FUT_STEPS,

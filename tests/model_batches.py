@@ -1,6 +1,6 @@
 """Random-but-valid TrajBatch tensors for model tests (no data pipeline needed).
 
-Neighbours occupy random grid cells (never the target's own cell 19), every
+Neighbours occupy random grid cells (never the target's own cell, TARGET_CELL), every
 absent agent's features are zero, the target is at the origin at the present.
 """
 
@@ -8,9 +8,7 @@ from __future__ import annotations
 
 import torch
 
-from hltp.data.batch import AGENTS, GRID_CELLS, TrajBatch
-
-TARGET_CELL = 19
+from hltp.data.batch import AGENTS, GRID_CELLS, TARGET_CELL, TrajBatch
 
 
 def random_batch(size: int, *, hist_steps: int = 16, fut_steps: int = 25, n_lat: int = 3,

@@ -28,6 +28,9 @@ from torch import Tensor
 GRID_ROWS = 13
 GRID_LANES = 3
 GRID_CELLS = GRID_ROWS * GRID_LANES
+# The target's own cell (own lane, middle row): cell g = lane * 13 + row, so 19;
+# no neighbour is ever there.
+TARGET_CELL = 1 * GRID_ROWS + GRID_ROWS // 2
 AGENTS = 1 + GRID_CELLS
 
 # Fields with a history time axis, and where it is (for windowing transforms).

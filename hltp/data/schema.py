@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hltp.data.batch import GRID_CELLS
+
 # --- Units and rates ----------------------------------------------------------
 FT = 0.3048            # metres per foot (international foot)
 MS = 1e-3              # seconds per millisecond (NGSIM Global_Time)
@@ -95,8 +97,7 @@ HIGHD_CLASSES = {"Car": 2, "Truck": 3}  # to NGSIM v_Class codes (1 motorcycle, 
 # in column order: feet, 1-based lateral (keep, left, right) and longitudinal
 # (normal, brake) classes, grid cells holding neighbour Vehicle_IDs (0 = empty),
 # cell g = lane * 13 + row (see hltp.data.batch).
-MAT_GRID_CELLS = 39
-MAT_GRID_NAMES = tuple(f"grid{g}" for g in range(MAT_GRID_CELLS))
+MAT_GRID_NAMES = tuple(f"grid{g}" for g in range(GRID_CELLS))
 MAT_CSLSTM_COLUMNS = ("ds", "veh", "frame", "x", "y", "lane", "lat", "lon") + MAT_GRID_NAMES  # 47
 # The 50-column variant of STDAN's preprocess_data_.m (xbchen82/stdan), in which
 # HLTP, MoCAD and highD sets circulate: velocity (ft/s), acceleration (ft/s^2)

@@ -29,12 +29,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from hltp.data.batch import AGENTS, GRID_CELLS, GRID_LANES, GRID_ROWS
+from hltp.data.batch import AGENTS, GRID_CELLS, GRID_LANES, GRID_ROWS, TARGET_CELL
 from hltp.models.graph_attention import DenseGATv2
 from hltp.models.temporal import QUARTERS
-
-# The target's own grid cell (own lane, middle row); no neighbour is ever there.
-TARGET_CELL = 1 * GRID_ROWS + GRID_ROWS // 2
 
 # Agent shown in each grid cell: the neighbour of that cell, the target in its own.
 CELL_AGENT = torch.tensor([0 if g == TARGET_CELL else 1 + g for g in range(GRID_CELLS)])
