@@ -115,25 +115,14 @@ def recording_prefixes(files: list[Path]) -> list[Path]:
     return list(dict.fromkeys(out))
 
 
-def _read_one(prefix: Path, report: ReadReport, options) -> Tracks:
-    files = {k: prefix.with_name(prefix.name + s) for k, s in SUFFIXES.items()}
-    tracks_file = str(files["tracks"])
-    tracks = _table(files["tracks"], TRACKS_USED, HIGHD_TRACKS_COLUMNS)
-    meta = _table(files["meta"], META_USED, HIGHD_TRACKS_META_COLUMNS)
-    rec_meta = _table(files["recording"], RECORDING_USED, HIGHD_RECORDING_META_COLUMNS)
-    lines = np.arange(2, len(tracks) + 2)
-    check_numeric(tracks, files["tracks"], lines, TRACKS_USED)
-    report.rows_read[tracks_file] = len(tracks)
-    rate = _frame_rate(rec_meta["frameRate"].iloc[0], files["recording"])
-    upper, lower = (_markings(rec_meta[c].iloc[0], files["recording"], c)
-                    for c in ("upperLaneMarkings", "lowerLaneMarkings"))
-
+def _vehicle_meta(meta: pd.DataFrame, ids: np.ndarray, lines: np.ndarray, files: dict[str, Path]
+                  ) -> tuple[pd.DataFrame, np.ndarray]:
+    """Each track row's tracksMeta row, and whether its vehicle drives leftward (-x)."""
     meta = meta.set_index("id")
-    ids = tracks["id"].to_numpy()
     unknown = ~np.isin(ids, meta.index.to_numpy())
     if unknown.any():
         i = int(np.flatnonzero(unknown)[0])
-        raise UserError(f"{tracks_file}: line {lines[i]}: column id: vehicle {ids[i]} is not in "
+        raise UserError(f"{files['tracks']}: line {lines[i]}: column id: vehicle {ids[i]} is not in "
                         f"{files['meta'].name}")
     m = meta.loc[ids]
     direction = m["drivingDirection"].to_numpy()
@@ -142,7 +131,16 @@ def _read_one(prefix: Path, report: ReadReport, options) -> Tracks:
         i = int(np.flatnonzero(bad_dir)[0])
         raise UserError(f"{files['meta']}: vehicle {ids[i]}: drivingDirection "
                         f"{direction[i]!r} is not 1 or 2")
-    left = direction == HIGHD_DIRECTION_LEFTWARD
+    return m, direction == HIGHD_DIRECTION_LEFTWARD
+
+
+def _road_columns(tracks: pd.DataFrame, m: pd.DataFrame, left: np.ndarray, upper: np.ndarray,
+                  lower: np.ndarray, lines: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Track columns in the canonical road frame, and which rows lie outside the lanes.
+
+    Box centres; x lateral from the direction's median-side marking, y along the
+    driving direction (leftward traffic mirrored); lanes 1.. from the median.
+    """
     sign = np.where(left, -1.0, 1.0)
     xc = tracks["x"].to_numpy(np.float64) + tracks["width"].to_numpy(np.float64) / 2
     yc = tracks["y"].to_numpy(np.float64) + tracks["height"].to_numpy(np.float64) / 2
@@ -151,27 +149,24 @@ def _read_one(prefix: Path, report: ReadReport, options) -> Tracks:
     lane = np.where(left, (n_up + 1) - lane_id, lane_id - (n_up + 1))
     n_lanes = np.where(left, n_up - 1, n_low - 1)
     outside = (lane < 1) | (lane > n_lanes)
-    report.reject(tracks_file, "laneId outside the recording's lanes", int(outside.sum()))
-    v_class = m["class"].map(HIGHD_CLASSES).fillna(-1).to_numpy(np.float64)
-
     cols = {
         "recording": np.where(left, 0, 1).astype(np.int64),
-        "vehicle": ids.astype(np.int64),
+        "vehicle": tracks["id"].to_numpy().astype(np.int64),
         "x": np.where(left, upper[-1] - yc, yc - lower[0]),
         "y": sign * xc,
         "v": np.hypot(tracks["xVelocity"].to_numpy(np.float64),
                       tracks["yVelocity"].to_numpy(np.float64)),
         "a": sign * tracks["xAcceleration"].to_numpy(np.float64),
         "lane": lane, "length": m["width"].to_numpy(np.float64),
-        "width": m["height"].to_numpy(np.float64), "v_class": v_class, "line": lines,
+        "width": m["height"].to_numpy(np.float64),
+        "v_class": m["class"].map(HIGHD_CLASSES).fillna(-1).to_numpy(np.float64), "line": lines,
     }
-    frame_in = tracks["frame"].to_numpy(np.float64)
-    no_frame = ~np.isfinite(frame_in)
-    report.reject(tracks_file, "non-finite frame", int((no_frame & ~outside).sum()))
-    _check_frames(frame_in, lines, tracks_file)
-    keep = ~outside & ~no_frame
-    cols = {k: v[keep] for k, v in cols.items()}
-    t = frame_in[keep] / rate
+    return cols, outside
+
+
+def _to_10hz(cols: dict[str, np.ndarray], t: np.ndarray, rate: float, tracks_file: str,
+             report: ReadReport) -> dict[str, np.ndarray]:
+    """Rows at times ``t`` (s), sorted per vehicle, de-duplicated and resampled to 10 Hz."""
     order = np.lexsort((t, cols["vehicle"], cols["recording"]))
     cols = {k: v[order] for k, v in cols.items()}
     t = t[order]
@@ -188,6 +183,31 @@ def _read_one(prefix: Path, report: ReadReport, options) -> Tracks:
     if rate * FRAME_PERIOD_S != 1:
         report.notes.append(f"{tracks_file}: resampled {rate:g} Hz -> 10 Hz "
                             f"({int((~dup).sum())} -> {len(frame)} rows)")
+    return cols
+
+
+def _read_one(prefix: Path, report: ReadReport, options) -> Tracks:
+    files = {k: prefix.with_name(prefix.name + s) for k, s in SUFFIXES.items()}
+    tracks_file = str(files["tracks"])
+    tracks = _table(files["tracks"], TRACKS_USED, HIGHD_TRACKS_COLUMNS)
+    meta = _table(files["meta"], META_USED, HIGHD_TRACKS_META_COLUMNS)
+    rec_meta = _table(files["recording"], RECORDING_USED, HIGHD_RECORDING_META_COLUMNS)
+    lines = np.arange(2, len(tracks) + 2)
+    check_numeric(tracks, files["tracks"], lines, TRACKS_USED)
+    report.rows_read[tracks_file] = len(tracks)
+    rate = _frame_rate(rec_meta["frameRate"].iloc[0], files["recording"])
+    upper, lower = (_markings(rec_meta[c].iloc[0], files["recording"], c)
+                    for c in ("upperLaneMarkings", "lowerLaneMarkings"))
+
+    m, left = _vehicle_meta(meta, tracks["id"].to_numpy(), lines, files)
+    cols, outside = _road_columns(tracks, m, left, upper, lower, lines)
+    report.reject(tracks_file, "laneId outside the recording's lanes", int(outside.sum()))
+    frame_in = tracks["frame"].to_numpy(np.float64)
+    no_frame = ~np.isfinite(frame_in)
+    report.reject(tracks_file, "non-finite frame", int((no_frame & ~outside).sum()))
+    _check_frames(frame_in, lines, tracks_file)
+    keep = ~outside & ~no_frame
+    cols = _to_10hz({k: v[keep] for k, v in cols.items()}, frame_in[keep] / rate, rate, tracks_file, report)
     names = [f"highd-{prefix.name}-dir{HIGHD_DIRECTION_LEFTWARD}",
              f"highd-{prefix.name}-dir{HIGHD_DIRECTION_RIGHTWARD}"]
     return finish_tracks(cols, names, files=[tracks_file], report=report,
