@@ -30,14 +30,18 @@ def _pyplot():
     return plt
 
 
-def save_figure(fig, out: str | Path) -> Path:
-    """Write ``fig`` to ``out`` atomically (format from the suffix, PNG by default) and close it."""
+def save_figure(fig, out: str | Path, *, also: tuple[str, ...] = ()) -> Path:
+    """Write ``fig`` to ``out`` atomically (format from the suffix, PNG by default) and close it.
+
+    ``also`` names more formats written beside it (``("svg",)``: ``out`` with that suffix).
+    """
     plt = _pyplot()
     out = Path(out)
     try:
         fig.tight_layout()
-        with atomic_open(out, "wb") as f:
-            fig.savefig(f, format=out.suffix.lstrip(".") or "png", dpi=110)
+        for path in (out, *(out.with_suffix(f".{fmt}") for fmt in also)):
+            with atomic_open(path, "wb") as f:
+                fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=110)
     finally:
         plt.close(fig)
     return out
@@ -68,6 +72,7 @@ def plot_training_curves(runs: dict[str, str | Path], out: str | Path) -> Path:
     ax_loss.set_yscale("symlog")  # early losses are orders of magnitude above late ones; NLL may be < 0
     ax_rmse.set(xlabel="epoch", ylabel="RMSE (m)", title="validation RMSE (most likely mode)")
     for ax in (ax_loss, ax_rmse):
+        _integer_epochs(ax)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     return save_figure(fig, out)
@@ -115,3 +120,88 @@ def plot_predictions(predictions: dict[str, Prediction], hist: torch.Tensor, fut
     axes[-1, 0].set(xlabel="longitudinal y (m)")
     axes[0, 0].legend(fontsize=7, loc="upper left", ncol=2 + len(names))
     return save_figure(fig, out)
+
+
+def _integer_epochs(ax) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+
+
+def _mean_std(per_seed) -> tuple[np.ndarray, np.ndarray]:
+    a = np.asarray(per_seed, dtype=float)  # (seeds, columns)
+    return a.mean(0), (a.std(0, ddof=1) if len(a) > 1 else np.zeros(a.shape[1]))
+
+
+def plot_rmse_horizons(series: dict[str, list[list[float]]], out: str | Path, *, title: str,
+                       horizons_s: tuple[float, ...] = (1, 2, 3, 4, 5)) -> Path:
+    """RMSE against horizon, one line per model; ``series`` maps a name to per-seed rows
+    of RMSE at each horizon (extra columns, e.g. the average, are ignored); bars: seed std."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    n = len(horizons_s)
+    for name, per_seed in series.items():
+        mean, std = _mean_std([row[:n] for row in per_seed])
+        ax.errorbar(horizons_s, mean, yerr=std, marker="o", capsize=3, label=name)
+    ax.set(xlabel="prediction horizon (s)", ylabel="RMSE (m)", xticks=list(horizons_s))
+    ax.set_title(title, fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return save_figure(fig, out, also=("svg",))
+
+
+def plot_missing_curve(series: dict[str, dict[float, list[float]]], out: str | Path, *, title: str) -> Path:
+    """Average RMSE against seconds of missing history; ``series``: name -> {t_m: per-seed averages}."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for name, by_tm in series.items():
+        tms = sorted(by_tm)
+        mean, std = _mean_std(np.asarray([by_tm[t] for t in tms], dtype=float).T)
+        ax.errorbar(tms, mean, yerr=std, marker="o", capsize=3, label=name)
+    ax.set(xlabel="missing history t_m (s), linearly interpolated", ylabel="average RMSE 1-5 s (m)")
+    ax.set_title(title, fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return save_figure(fig, out, also=("svg",))
+
+
+# metrics.csv columns of the trajectory and maneuver losses: KDM students log the student's own
+# terms as stu_*, teachers and students alone as traj/man.
+TRAJ_COLUMNS = ("train_stu_traj", "train_traj")
+MAN_COLUMNS = ("train_stu_man", "train_man")
+KDM_WEIGHTS = ("train_w_t", "train_w_m", "train_w_s", "train_w_d")
+
+
+def _column(rows: list[dict[str, float]], names: tuple[str, ...]) -> list[float] | None:
+    for name in names:
+        if rows and name in rows[0]:
+            return [r[name] for r in rows]
+    return None
+
+
+def plot_kdm_curves(runs: dict[str, str | Path], out: str | Path, *, title: str) -> Path:
+    """Per epoch: trajectory loss, maneuver loss (each run) and KDM's learned weights 1/(2σ²)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    for name, path in runs.items():
+        rows = read_metrics_csv(path)
+        epochs = [int(r["epoch"]) for r in rows]
+        for ax, cols in zip(axes[:2], (TRAJ_COLUMNS, MAN_COLUMNS)):
+            values = _column(rows, cols)
+            if values is not None:
+                ax.plot(epochs, values, "o-", label=name)
+        for col in KDM_WEIGHTS:
+            if rows and col in rows[0]:
+                axes[2].plot(epochs, [r[col] for r in rows], "o-", label=f"{name}: {col[6:]}")
+    axes[0].set(ylabel="trajectory NLL (symlog)", title="trajectory loss")
+    axes[0].set_yscale("symlog")  # NLL may be negative late in training
+    axes[1].set(ylabel="maneuver loss", title="maneuver loss")
+    axes[2].set(ylabel="weight 1/(2σ²)", title="KDM's learned weights")
+    for ax in axes:
+        ax.set_xlabel("epoch")
+        _integer_epochs(ax)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    return save_figure(fig, out, also=("svg",))

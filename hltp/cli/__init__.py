@@ -15,7 +15,8 @@ import sys
 from hltp.errors import UserError
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
-COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "params", "bench", "energy")
+COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "params", "bench",
+                             "energy")
 
 
 def build_parser() -> argparse.ArgumentParser:

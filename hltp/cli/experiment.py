@@ -1,0 +1,62 @@
+"""``hltp experiment NAME``: one of the paper's experiments (or ``all``) as one command."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def register(subparsers) -> None:
+    from hltp.experiments import BUDGETS, EXPERIMENTS
+
+    p = subparsers.add_parser(
+        "experiment",
+        help="run one of the paper's experiments (tables, seed spread, plots) or all of them",
+        description=(
+            "Train and evaluate every model an experiment of the paper needs on a prepared dataset, "
+            "over several seeds, and write OUT/NAME.md (the table in the paper's layout, the paper's "
+            "published numbers in labelled columns, differences within the seed spread marked), "
+            "NAME.csv, NAME.json (with the exact commands, configs, seeds and data hash) and plots. "
+            "Runs are shared between experiments in OUT: a finished run is reused, a killed one resumed."
+        ),
+    )
+    p.add_argument("name", choices=[*EXPERIMENTS, "all"], metavar="NAME",
+                   help=f"one of {', '.join(EXPERIMENTS)}, or all")
+    p.add_argument("--data", required=True, metavar="DIR", help="prepared dataset ('hltp prepare --out')")
+    p.add_argument("--out", required=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
+    p.add_argument("--budget", default="cpu", choices=list(BUDGETS),
+                   help="tiny: seconds (a smoke test); cpu: about an hour for all on 2 cores; "
+                        "paper: the paper's recipe (default: cpu)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help="train seeds 0..N-1 (default: the budget's, 2 for tiny and cpu, 3 for paper)")
+    p.add_argument("--config", default=None, metavar="F.toml",
+                   help="TOML applied to every training run (e.g. [train] device); the budget sets "
+                        "epochs, batch size, lr and sample counts")
+    p.add_argument("--device", default=None, choices=["cpu", "cuda"], help="training and evaluation device")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
+                   help="show progress bars (default: off)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hltp.errors import UserError
+    from hltp.experiments import Runner, get_budget, run_experiment
+
+    budget = get_budget(args.budget)
+    seeds = budget.seeds if args.seeds is None else args.seeds
+    if seeds < 1:
+        raise UserError(f"--seeds must be at least 1, got {seeds}")
+    start = time.perf_counter()
+    runner = Runner(args.data, args.out, budget, tuple(range(seeds)), config_file=args.config,
+                    device=args.device, progress=args.progress)
+    argv = ["hltp", "experiment", args.name, "--data", args.data, "--out", args.out, "--budget", args.budget,
+            "--seeds", str(seeds)]  # the canonical form of this command, recorded in NAME.md/json
+    argv += ["--config", args.config] if args.config else []
+    argv += ["--device", args.device] if args.device else []
+    for result, files in run_experiment(args.name, runner, argv):
+        print(f"\n{result.title}")
+        for table in result.tables[:1]:
+            print(table.markdown())
+        print("wrote " + ", ".join(str(f) for f in [*files, *result.plots]))
+    print(f"{args.name}: done in {time.perf_counter() - start:.0f} s")
+    return 0

@@ -1,0 +1,174 @@
+"""The shared runner of the experiments: train once, evaluate once, record everything.
+
+An experiment folder ``OUT`` holds::
+
+    OUT/experiment.json           budget and dataset of this folder (a rerun must match)
+    OUT/runs/NAME/seedS/          one training run per (RunSpec, seed), as 'hltp train' writes it
+    OUT/runs/NAME/seedS/experiment_run.json   the exact 'hltp train' command of that run
+    OUT/evals/NAME-seedS[-missingT][-h].json  one evaluation report each
+
+Runs are shared between experiments by their :class:`RunSpec` name, so ``all``
+trains the teacher once for the comparison, the complexity table and the KDM
+curves. A finished run is reported as done and reused, a killed one resumed,
+and a run folder made by another command is refused (never silently mixed in).
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from hltp import checkpoint as ck
+from hltp.errors import UserError
+from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
+from hltp.experiments.budget import Budget
+from hltp.io import atomic_write_json
+from hltp.runs import TrainRequest, open_data, train
+
+
+STATUS_VERB = {"trained": "training", "resumed": "resuming", "done": "done, reusing"}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run, named so that experiments share it."""
+
+    name: str                       # folder under OUT/runs/
+    kind: str                       # teacher, student, cslstm
+    overrides: tuple[str, ...] = ()  # --set items beyond the budget's
+    teacher: "RunSpec | None" = None  # a distilled student's teacher run
+    alone: bool = False             # a student trained without a teacher (--no-teacher)
+
+
+@dataclass
+class Runner:
+    data: Path
+    out: Path
+    budget: Budget
+    seeds: tuple[int, ...]
+    config_file: str | None = None
+    device: str | None = None
+    progress: bool = False
+    log: Callable[[str], None] = print
+    commands: list[dict[str, Any]] = field(default_factory=list)
+    _done: set[tuple[str, int]] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        self.data, self.out = Path(self.data), Path(self.out)
+        manifest = open_data(self.data).manifest
+        self.data_hash = manifest["hash"]
+        self.manifest = manifest
+        self.data_label = f"{self.data.resolve().parent.name}/{self.data.name} ({self.data_hash[:8]})"  # for titles
+        self._check_folder()
+
+    def _check_folder(self) -> None:
+        marker = self.out / "experiment.json"
+        settings = json.loads(json.dumps({"budget": asdict(self.budget), "data_hash": self.data_hash}))
+        if marker.exists():
+            previous = json.loads(marker.read_text())
+            if previous != settings:
+                raise UserError(f"{self.out}: holds experiments of budget {previous['budget']['name']!r} on "
+                                f"data {previous['data_hash']}; rerun with those or choose another --out")
+        atomic_write_json(marker, settings)
+
+    def start_experiment(self) -> None:
+        self.commands, self._done = [], set()
+
+    # --- training -------------------------------------------------------------------------
+    def run_dir(self, spec: RunSpec, seed: int) -> Path:
+        return self.out / "runs" / spec.name / f"seed{seed}"
+
+    def train_command(self, spec: RunSpec, seed: int) -> list[str]:
+        """The exact ``hltp train`` argv of ``spec`` at ``seed`` under this budget."""
+        b = self.budget
+        argv = ["hltp", "train", spec.kind, "--data", str(self.data), "--out", str(self.run_dir(spec, seed)),
+                "--epochs", str(b.epochs), "--batch-size", str(b.batch_size), "--seed", str(seed)]
+        if spec.teacher is not None:
+            argv += ["--teacher", str(self.run_dir(spec.teacher, seed))]
+        if spec.alone:
+            argv.append("--no-teacher")
+        if self.config_file:
+            argv += ["--config", self.config_file]
+        if self.device:
+            argv += ["--device", self.device]
+        for item in [*b.train_overrides(spec.kind), *spec.overrides, f"train.progress={self.progress}"]:
+            argv += ["--set", item]
+        return argv
+
+    def train(self, spec: RunSpec, seed: int) -> Path:
+        """Train ``spec`` at ``seed`` (its teacher first), or reuse or resume it; its run folder."""
+        run = self.run_dir(spec, seed)
+        if (spec.name, seed) in self._done:
+            return run
+        teacher = self.train(spec.teacher, seed) if spec.teacher is not None else None
+        argv = self.train_command(spec, seed)
+        record = run / "experiment_run.json"
+        if record.exists() and json.loads(record.read_text())["command"] != argv:
+            raise UserError(f"{run}: was trained by another command ({record}); remove it or choose another --out")
+        status = "trained"
+        if (run / ck.CHECKPOINT_NAME).exists():
+            ckpt = ck.load_checkpoint(run, expected_kind=spec.kind)
+            status = "done" if ckpt.get("finished") else "resumed"
+        self.log(f"{spec.name} seed {seed}: {STATUS_VERB[status]} {run}")
+        if status != "done":
+            run.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(record, {"command": argv})
+            sets = argv[argv.index("--set"):][1::2]
+            train(TrainRequest(kind=spec.kind, data=str(self.data), out=str(run),
+                               teacher=str(teacher) if teacher else None, alone=spec.alone,
+                               config_file=self.config_file, overrides=sets, epochs=self.budget.epochs,
+                               batch_size=self.budget.batch_size, seed=seed, device=self.device,
+                               resume=status == "resumed"))
+        self.commands.append({"run": spec.name, "seed": seed, "status": status, "command": shlex.join(argv),
+                              "config": json.loads((run / ck.CONFIG_NAME).read_text())})
+        self._done.add((spec.name, seed))
+        return run
+
+    # --- evaluation -----------------------------------------------------------------------
+    def eval_config(self, missing_s: float | None = None, half_history: bool = False) -> EvalConfig:
+        # The same seeded subset of test samples for every model and seed.
+        return EvalConfig(missing_s=missing_s, half_history=half_history, device=self.device or "cpu",
+                          progress=self.progress, max_samples=self.budget.max_eval_samples, seed=0)
+
+    def _cached(self, name: str, request: dict[str, Any], compute: Callable[[], dict]) -> dict:
+        path = self.out / "evals" / f"{name}.json"
+        if path.exists():
+            report = json.loads(path.read_text())
+            if report.get("request") == request:
+                return report
+        report = compute()
+        report["request"] = request
+        atomic_write_json(path, report)
+        return report
+
+    def evaluate(self, spec: RunSpec, seed: int, *, missing_s: float | None = None,
+                 half_history: bool = False) -> dict:
+        """The test report of ``spec`` at ``seed`` (trained first if needed), cached in OUT/evals."""
+        run = self.train(spec, seed)
+        cfg = self.eval_config(missing_s, half_history)
+        suffix = (f"-missing{missing_s:g}" if missing_s else "") + ("-h" if half_history else "")
+        epoch = json.loads((run / ck.CONFIG_NAME).read_text()).get("train", {}).get("epochs")
+        request = {"run": str(run), "epochs": epoch, "data": self.data_hash, "eval": asdict(cfg) | {"progress": None}}
+        return self._cached(f"{spec.name}-seed{seed}{suffix}", request,
+                            lambda: evaluate_run(run, self.data, cfg))
+
+    def evaluate_cv(self, *, missing_s: float | None = None) -> dict:
+        cfg = self.eval_config(missing_s)
+        request = {"baseline": "cv", "data": self.data_hash, "eval": asdict(cfg) | {"progress": None}}
+        return self._cached("cv" + (f"-missing{missing_s:g}" if missing_s else ""), request,
+                            lambda: evaluate_baseline("cv", self.data, cfg))
+
+    def rmse_by_seed(self, spec: RunSpec, **kw) -> list[list[float]]:
+        """Per seed: RMSE at each horizon, then the average (m)."""
+        return [r["rmse_m"] + [r["rmse_avg_m"]] for r in (self.evaluate(spec, s, **kw) for s in self.seeds)]
+
+    def record(self) -> dict[str, Any]:
+        """What NAME.json records about how its numbers were made."""
+        return {"budget": asdict(self.budget), "seeds": list(self.seeds),
+                "data": {"dir": str(self.data.resolve()), "hash": self.data_hash,
+                         "splits": {k: v.get("samples") for k, v in self.manifest.get("splits", {}).items()}},
+                "eval": asdict(self.eval_config()) | {"progress": None},
+                "config_file": self.config_file, "runs": self.commands}

@@ -1,0 +1,36 @@
+"""The training runs the experiments share, by name (``OUT/runs/NAME/seedS``).
+
+Which switch makes which of the paper's variants (see the README's experiment table):
+ablations A, B, C and E remove a component of the teacher, D (no FA-SNN: a GRU) and F
+(no KDM: the student trained alone, HLTP++(SM)) are students; the FA-SNN variants
+drop the student's adaptive threshold (AST) and/or Fourier feature (FT).
+"""
+
+from __future__ import annotations
+
+from hltp.experiments.runner import RunSpec
+
+TEACHER = RunSpec("teacher", "teacher")
+STUDENT = RunSpec("student", "student", teacher=TEACHER)               # HLTP++: KDM against the teacher
+STUDENT_ALONE = RunSpec("student_alone", "student", alone=True)        # ablation F, HLTP++(SM)
+STUDENT_FIXED = RunSpec("student_fixed", "student", ("objective.kdm.learned=false",), teacher=TEACHER)
+CSLSTM = RunSpec("cslstm", "cslstm")
+
+TEACHER_ABLATIONS = {  # letter -> the teacher without that component
+    "A": RunSpec("teacher_no_visual_pooling", "teacher", ("model.visual_pooling=false",)),
+    "B": RunSpec("teacher_no_spatial_encoder", "teacher", ("model.spatial_encoder=false",)),
+    "C": RunSpec("teacher_no_fusion", "teacher", ("model.fusion=false",)),
+    "E": RunSpec("teacher_unimodal", "teacher", ("model.multimodal=false",)),
+}
+STUDENT_ABLATIONS = {
+    "D": RunSpec("student_recurrent", "student", ("model.neuron=recurrent",), teacher=TEACHER),
+    "F": STUDENT_ALONE,
+}
+
+FASNN_VARIANTS = {  # name -> (AST, FT, run); FA-SNN is the student itself
+    "FA-SNN": (True, True, STUDENT),
+    "F-SNN": (False, True, RunSpec("student_fsnn", "student", ("model.adaptive_threshold=false",), teacher=TEACHER)),
+    "A-SNN": (True, False, RunSpec("student_asnn", "student", ("model.fourier=false",), teacher=TEACHER)),
+    "SNN": (False, False, RunSpec("student_snn", "student",
+                                  ("model.adaptive_threshold=false", "model.fourier=false"), teacher=TEACHER)),
+}
