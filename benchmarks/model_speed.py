@@ -7,7 +7,9 @@ Per model (registry defaults, random-but-valid batches from
   backward, Adam step), the supervised objective of ``build_objective``;
   ``student-kdm`` is the student's real training step, KDM distillation
   against a default-size (untrained) teacher run in eval mode inside it
-  (its ``infer`` and ``latency`` are the student's);
+  (its ``infer`` and ``latency`` are the student's); ``student-kdm-cached``
+  the same step reading the teacher's outputs from a built teacher-output
+  cache (``hltp.teacher_cache``; the row look-up is timed with the step);
 - ``infer``: samples/s of ``model(batch)`` in eval mode under ``no_grad`` at
   ``--batch``;
 - ``latency``: milliseconds of one eval forward at batch 1.
@@ -28,18 +30,25 @@ import argparse
 import os
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from model_batches import random_batch  # noqa: E402
 
+from synthetic_batches import MemorySampleSet  # noqa: E402
+
+from hltp.distributed import DistEnv  # noqa: E402
 from hltp.models.registry import MODEL_KINDS, build_model, build_objective, default_config  # noqa: E402
+from hltp.teacher_cache import taught_split  # noqa: E402
 
 KDM = "student-kdm"  # the student trained by distillation from a teacher
+KDM_CACHED = "student-kdm-cached"  # the same, the teacher's outputs read from its cache
 
 
 def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> tuple[float, float]:
@@ -57,16 +66,23 @@ def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> tuple
 
 def measure(kind: str, batch_size: int, warmup: int, repeats: int) -> dict[str, tuple[float, float]]:
     torch.manual_seed(0)
-    teacher = build_model("teacher", default_config("teacher")) if kind == KDM else None
-    kind = "student" if kind == KDM else kind
-    model = build_model(kind, default_config(kind))
-    objective = build_objective(kind, model, teacher=teacher)
+    distilled = kind in (KDM, KDM_CACHED)
+    teacher = build_model("teacher", default_config("teacher")).eval() if distilled else None
+    model_kind = "student" if distilled else kind
+    model = build_model(model_kind, default_config(model_kind))
+    objective = build_objective(model_kind, model, teacher=teacher)
     optimizer = torch.optim.Adam([p for p in objective.parameters() if p.requires_grad], lr=1e-4)
     batch, single = random_batch(batch_size), random_batch(1, seed=1)
+    samples, idx = MemorySampleSet(batch), np.arange(batch_size)
+    workdir = tempfile.TemporaryDirectory()
+    if kind == KDM_CACHED:
+        samples = taught_split(samples, split="train", indices=idx, teacher=teacher, teacher_sha="bench",
+                               data_hash="bench", base=workdir.name, batch_size=256,
+                               env=DistEnv(rank=0, world=1, local_rank=0, device="cpu"))
 
     def train_step() -> None:
         optimizer.zero_grad(set_to_none=True)
-        objective(batch).total.backward()
+        objective(samples.batch(idx) if kind == KDM_CACHED else batch).total.backward()
         optimizer.step()
 
     objective.train()
@@ -75,6 +91,7 @@ def measure(kind: str, batch_size: int, warmup: int, repeats: int) -> dict[str, 
     with torch.no_grad():
         infer_s = median_seconds(lambda: model(batch), warmup, repeats)
         latency_s = median_seconds(lambda: model(single), warmup, repeats)
+    workdir.cleanup()
     return {"train": tuple(batch_size / t for t in train_s), "infer": tuple(batch_size / t for t in infer_s),
             "latency_ms": tuple(1e3 * t for t in latency_s)}
 
@@ -85,7 +102,8 @@ def cell(wall_cpu: tuple[float, float]) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--models", nargs="+", choices=[*MODEL_KINDS, KDM], default=[*MODEL_KINDS, KDM])
+    parser.add_argument("--models", nargs="+", choices=[*MODEL_KINDS, KDM, KDM_CACHED],
+                        default=[*MODEL_KINDS, KDM, KDM_CACHED])
     parser.add_argument("--batch", type=int, default=256, help="batch size of the train/infer figures")
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=5)
@@ -95,11 +113,11 @@ def main() -> int:
         torch.set_num_threads(args.threads)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}")
-    print(f"{'model':<8} {'train samples/s':>20} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
+    print(f"{'model':<18} {'train samples/s':>20} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
           f"   (batch {args.batch}, median of {args.repeats}; wall (CPU))")
     for kind in args.models:
         r = measure(kind, args.batch, args.warmup, args.repeats)
-        print(f"{kind:<8} {cell(r['train']):>20} {cell(r['infer']):>20} {cell(r['latency_ms']):>20}", flush=True)
+        print(f"{kind:<18} {cell(r['train']):>20} {cell(r['infer']):>20} {cell(r['latency_ms']):>20}", flush=True)
     return 0
 
 

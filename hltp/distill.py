@@ -41,6 +41,7 @@ from hltp import losses
 from hltp.data.batch import TrajBatch
 from hltp.models.output import Prediction
 from hltp.objectives import LossConfig, LossOutput, Objective, logged, maneuver_term, traj_nll
+from hltp.teacher_cache import TaughtBatch
 
 # Order of the four losses and of the log-variances.
 SIGMAS = ("t", "m", "s", "d")
@@ -52,6 +53,11 @@ class KDMConfig:
     init_log_var: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # v_t, v_m, v_s, v_d
     log_var_bounds: tuple[float, float] = (-6.0, 6.0)
     log_var_lr_scale: float = 10.0  # the log-variances' learning rate / the model's
+    # The teacher's outputs computed once per training and validation sample and read from a
+    # memory-mapped cache (hltp.teacher_cache); false runs the teacher on every batch (for
+    # datasets whose cache, about 3 KB a sample, does not fit on the disk).
+    teacher_cache: bool = True
+    teacher_cache_dir: str = ""  # where the cache lives; "" = the run folder
 
 
 def kdm_total(parts: Tensor, log_var: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
@@ -111,7 +117,8 @@ class KDMDistiller(Objective):
     batch; each takes the history length it needs from its end (the student
     the last 8 steps). The learned log-variances ``log_var`` (v_t, v_m, v_s,
     v_d) are this module's own parameter, so they are in ``state_dict()`` and,
-    through ``parameters()``, in the one optimizer.
+    through ``parameters()``, in the one optimizer. A :class:`TaughtBatch`
+    brings the teacher's cached prediction along; then the teacher is not run.
     """
 
     def __init__(self, student: nn.Module, teacher: nn.Module, cfg: KDMConfig, loss: LossConfig):
@@ -131,6 +138,18 @@ class KDMDistiller(Objective):
             groups.append({"params": [self.log_var], "lr": lr * self.cfg.log_var_lr_scale})
         return groups
 
+    @property
+    def uses_teacher_cache(self) -> bool:
+        """Whether training should feed :class:`TaughtBatch` es (``cfg.teacher_cache``)."""
+        return self.cfg.teacher_cache
+
+    def teacher_prediction(self, batch: TrajBatch) -> Prediction:
+        """The frozen teacher's prediction of ``batch``: cached, or computed without gradients."""
+        if isinstance(batch, TaughtBatch):
+            return batch.teacher_prediction()
+        with torch.no_grad():
+            return self.teacher(batch)
+
     def train(self, mode: bool = True) -> "KDMDistiller":
         super().train(mode)
         self.teacher.eval()
@@ -138,8 +157,7 @@ class KDMDistiller(Objective):
 
     def forward(self, batch: TrajBatch) -> LossOutput:
         pred = self.model(batch)
-        with torch.no_grad():
-            teacher_pred = self.teacher(batch)
+        teacher_pred = self.teacher_prediction(batch)
         parts = torch.stack(
             [
                 traj_nll(pred, batch, self.loss_cfg.traj_nll),

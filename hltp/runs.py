@@ -20,6 +20,8 @@ from hltp.config import from_dict, to_dict
 from hltp.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
 from hltp.run_config import RunConfig, check_data_fits, resolve_section, resolve_train_config
+from hltp.teacher_cache import taught_split, teacher_hash
+from hltp.train import split_indices
 
 
 def default_registry():
@@ -82,8 +84,14 @@ def _check_out_dir(out: Path, resume: bool) -> None:
         raise UserError(f"{out}: exists and is not a folder")
 
 
+@dataclass
+class _Teacher:
+    model: nn.Module
+    sha: str  # hltp.teacher_cache.teacher_hash of its weights and model config
+
+
 def _build_objective(registry, kind: str, objective_cfg, model: nn.Module, teacher_run: str | None,
-                     alone: bool, fut_len_check) -> nn.Module:
+                     alone: bool, fut_len_check) -> tuple[nn.Module, _Teacher | None]:
     teacher = None
     if alone and (kind != "student" or teacher_run):
         raise UserError("--no-teacher trains a student alone: it takes no --teacher and only kind student")
@@ -91,16 +99,40 @@ def _build_objective(registry, kind: str, objective_cfg, model: nn.Module, teach
         if not teacher_run:
             raise UserError("training a student needs --teacher RUN (a trained teacher run folder), "
                             "or --no-teacher to train it alone without distillation")
-        teacher, _, teacher_cfg = load_run_model(teacher_run, registry=registry,
-                                                 expected_kind="teacher", role="--teacher")
+        model_t, ckpt, teacher_cfg = load_run_model(teacher_run, registry=registry,
+                                                    expected_kind="teacher", role="--teacher")
         fut_len_check(teacher_cfg)
+        teacher = _Teacher(model_t, teacher_hash(model_t, ckpt["config"]["model"]))
     elif teacher_run:
         raise UserError(f"--teacher is only used when training a student, not a {kind}")
-    return registry.build_objective(kind, model, objective_cfg, teacher=teacher)
+    objective = registry.build_objective(kind, model, objective_cfg,
+                                         teacher=None if teacher is None else teacher.model)
+    return objective, teacher
+
+
+def _taught_splits(objective: nn.Module, teacher: _Teacher | None, objective_cfg, cfg: RunConfig,
+                   train_set, val_set, out: Path, env: DistEnv):
+    """The splits with cached teacher outputs where the objective reads them (KDM), else as given."""
+    if teacher is None or not getattr(objective, "uses_teacher_cache", False):
+        return train_set, val_set
+    shared = objective_cfg.kdm.teacher_cache_dir
+    base = Path(shared) if shared else out
+    train_idx, val_idx = split_indices(cfg.train, len(train_set), len(val_set))
+    common = dict(teacher=teacher.model.to(env.device), teacher_sha=teacher.sha,
+                  data_hash=cfg.data["hash"], base=base, env=env,
+                  batch_size=cfg.train.eval_batch_size, prune=not shared)
+    taught = [taught_split(s, split=name, indices=idx, **common)
+              for name, s, idx in (("train", train_set, train_idx), ("val", val_set, val_idx))
+              if len(idx)]
+    return taught[0], (taught[1] if len(taught) > 1 else val_set)
 
 
 def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv | None = None):
-    """``(Trainer, env)`` ready to ``fit()``; validates every input before writing anything."""
+    """``(Trainer, env)`` ready to ``fit()``; validates every input before writing anything.
+
+    A KDM student reads its teacher's outputs from a cache (``objective.kdm.teacher_cache``,
+    :mod:`hltp.teacher_cache`), built here on the first start and reused on ``--resume``.
+    """
     from hltp.train import Trainer
 
     registry = registry or default_registry()
@@ -150,8 +182,11 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     env = env or init_distributed(cfg.train.device)
     ck.seed_everything(cfg.train.seed)  # identical initial weights on every rank
     model = registry.build_model(req.kind, model_cfg)
-    objective = _build_objective(registry, req.kind, objective_cfg, model, teacher_run, alone,
-                                 lambda tcfg: check_data_fits(manifest, tcfg, f"--teacher {teacher_run}"))
+    objective, teacher = _build_objective(
+        registry, req.kind, objective_cfg, model, teacher_run, alone,
+        lambda tcfg: check_data_fits(manifest, tcfg, f"--teacher {teacher_run}"))
+    train_set, val_set = _taught_splits(objective, teacher, objective_cfg, cfg, train_set, val_set,
+                                        out, env)
     ck.seed_everything(cfg.train.seed + 1 + env.rank)  # dropout streams differ per rank
     trainer = Trainer(cfg, model, objective, train_set, val_set, out, env, resume=resume_ckpt)
     if resume_ckpt is None:

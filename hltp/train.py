@@ -51,6 +51,12 @@ def objective_weights(objective: nn.Module, model: nn.Module) -> dict[str, float
     return out
 
 
+def split_indices(tc, n_train: int, n_val: int) -> tuple[np.ndarray, np.ndarray]:
+    """The train and validation sample positions a run uses (``max_*_samples`` subsets)."""
+    return (subsample(n_train, tc.max_train_samples, tc.seed),
+            subsample(n_val, tc.max_val_samples, tc.seed + 1))
+
+
 def param_groups(objective: nn.Module, lr: float) -> list[dict]:
     """The objective's own Adam groups (``objective.param_groups(lr)``) or one group of all."""
     own = getattr(objective, "param_groups", None)
@@ -92,8 +98,7 @@ class Trainer:
             raise UserError(f"train.batch_size {self.tc.batch_size} is not divisible by "
                             f"the {env.world} processes")
         self.local_batch = self.tc.batch_size // env.world
-        self.train_idx = subsample(len(train_set), self.tc.max_train_samples, self.tc.seed)
-        self.val_idx = subsample(len(val_set), self.tc.max_val_samples, self.tc.seed + 1)
+        self.train_idx, self.val_idx = split_indices(self.tc, len(train_set), len(val_set))
         self.optimizer = torch.optim.Adam(param_groups(objective, self.tc.lr), lr=self.tc.lr,
                                           weight_decay=self.tc.weight_decay)
         self.clipped = [p for group in self.optimizer.param_groups for p in group["params"]]

@@ -73,8 +73,8 @@ class TrajBatch:
         return self.apply(lambda t: t.to(device, non_blocking=True))
 
     def apply(self, fn) -> "TrajBatch":
-        """A new batch with ``fn`` applied to every tensor."""
-        return TrajBatch(**{f.name: fn(getattr(self, f.name)) for f in dataclasses.fields(self)})
+        """A new batch of the same type with ``fn`` applied to every tensor."""
+        return type(self)(**{f.name: fn(getattr(self, f.name)) for f in dataclasses.fields(self)})
 
     def index(self, idx: Tensor | slice) -> "TrajBatch":
         """The samples at ``idx`` (a slice, bool mask or index tensor)."""
