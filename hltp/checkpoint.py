@@ -8,11 +8,21 @@ the latest state, rewritten atomically at the end of every epoch (and every
 ``model`` and ``objective`` state dicts (the objective holds the KDM sigmas),
 ``optimizer``, ``scheduler``, ``rng`` (python, numpy, torch), ``epoch``,
 ``step_in_epoch``, ``global_step``, ``finished`` and the metrics ``history``.
+
+Checkpoints hold plain data only (tensors, numbers, strings, lists, dicts; the
+RNG states as tensors and numbers) and are read with ``torch.load(...,
+weights_only=True)``, so a shared run folder cannot run code on the machine that
+loads it: a file whose pickle names anything else is refused, never executed.
+Checkpoints of the first format (``hltp-run/1``) pickled numpy's RNG state and
+are refused the same way; :func:`convert_checkpoint` (``hltp checkpoint convert
+RUN --trust-checkpoint``) rewrites a trusted one in the current format.
 """
 
 from __future__ import annotations
 
+import pickle
 import random
+import re
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +32,8 @@ import torch
 from hltp.errors import UserError
 from hltp.io import atomic_torch_save
 
-FORMAT = "hltp-run/1"
+FORMAT = "hltp-run/2"
+OLD_FORMATS = ("hltp-run/1",)  # pickled numpy objects: convert with --trust-checkpoint
 CHECKPOINT_NAME = "checkpoint.pt"
 CONFIG_NAME = "config.json"
 METRICS_NAME = "metrics.csv"
@@ -38,19 +49,38 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
     atomic_torch_save({"format": FORMAT, **payload}, path)
 
 
+def _refused_global(error: Exception) -> str:
+    """The global a weights-only load refused, from torch's message ("" if none is named)."""
+    found = re.search(r"GLOBAL ([\w.]+)", str(error))
+    return found.group(1) if found else ""
+
+
+def _read(path: Path, role: str, trust: bool) -> Any:
+    try:
+        return torch.load(path, map_location="cpu", weights_only=not trust)
+    except pickle.UnpicklingError as e:
+        refused = _refused_global(e)
+        raise UserError(
+            f"{role} {path}: refused to load: its pickle names {refused or 'a non-plain object'}, "
+            f"which a weights-only load does not allow (it could run code). A checkpoint of an older hltp (format {OLD_FORMATS[-1]}) "
+            f"looks like this; if you trust the file, convert it once with "
+            f"'hltp checkpoint convert {path.parent if path.name == CHECKPOINT_NAME else path} "
+            f"--trust-checkpoint'") from None
+    except Exception as e:  # torch raises many types for truncated or foreign files
+        raise UserError(f"{role} {path}: not a readable checkpoint ({type(e).__name__})") from None
+
+
 def load_checkpoint(run: str | Path, *, expected_kind: str | None = None,
                     role: str = "checkpoint") -> dict[str, Any]:
-    """The checkpoint of ``run``; missing, corrupt or wrong-kind files are :class:`UserError`.
+    """The checkpoint of ``run``, read as plain data (``weights_only=True``).
 
+    Missing, corrupt, unsafe or wrong-kind files are :class:`UserError`;
     ``role`` names the file in messages (e.g. ``"--teacher"``).
     """
     path = checkpoint_path(run)
     if not path.is_file():
         raise UserError(f"{role} {path}: checkpoint not found (is this a run folder of 'hltp train'?)")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many types for truncated or foreign files
-        raise UserError(f"{role} {path}: not a readable checkpoint ({type(e).__name__})") from None
+    ckpt = _read(path, role, trust=False)
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise UserError(f"{role} {path}: not an hltp run checkpoint (format {FORMAT} expected)")
     if expected_kind is not None and ckpt["kind"] != expected_kind:
@@ -58,17 +88,54 @@ def load_checkpoint(run: str | Path, *, expected_kind: str | None = None,
     return ckpt
 
 
+def convert_checkpoint(run: str | Path, out: str | Path | None = None) -> Path:
+    """Rewrite a *trusted* checkpoint of an older format as plain data; returns the new file.
+
+    This unpickles the file with ``weights_only=False``, which runs any code it
+    carries: only for files you made or trust. ``out`` defaults to the file itself.
+    """
+    path = checkpoint_path(run)
+    if not path.is_file():
+        raise UserError(f"{path}: checkpoint not found (is this a run folder of 'hltp train'?)")
+    ckpt = _read(path, "checkpoint", trust=True)
+    if not isinstance(ckpt, dict) or ckpt.get("format") not in (FORMAT, *OLD_FORMATS):
+        raise UserError(f"{path}: not an hltp run checkpoint")
+    ckpt = dict(ckpt)
+    ckpt.pop("format")
+    for rank in ckpt.get("ranks", []):
+        rank["rng"] = plain_rng_state(rank["rng"])
+    target = Path(out) if out is not None else path
+    save_checkpoint(target, ckpt)
+    return target
+
+
+def plain_rng_state(state: dict[str, Any]) -> dict[str, Any]:
+    """An RNG state of :func:`rng_state` or of the first format (python and numpy tuples)
+    as tensors and numbers."""
+    py, npy = state["python"], state["numpy"]
+    if isinstance(py, tuple):
+        py = {"version": int(py[0]), "state": torch.tensor(py[1], dtype=torch.int64),
+              "gauss": py[2]}
+    if isinstance(npy, tuple):
+        npy = {"name": str(npy[0]), "key": torch.from_numpy(np.asarray(npy[1], np.int64)),
+               "pos": int(npy[2]), "has_gauss": int(npy[3]), "cached_gaussian": float(npy[4])}
+    return {**state, "python": py, "numpy": npy}
+
+
 def rng_state() -> dict[str, Any]:
+    """The python, numpy and torch (and CUDA) RNG states, as tensors and numbers."""
     state = {"python": random.getstate(), "numpy": np.random.get_state(),
              "torch": torch.get_rng_state()}
     if torch.cuda.is_available():
         state["cuda"] = torch.cuda.get_rng_state_all()
-    return state
+    return plain_rng_state(state)
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
-    random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    py, npy = state["python"], state["numpy"]
+    random.setstate((py["version"], tuple(py["state"].tolist()), py["gauss"]))
+    np.random.set_state((npy["name"], npy["key"].numpy().astype(np.uint32), npy["pos"],
+                         npy["has_gauss"], npy["cached_gaussian"]))
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])

@@ -16,7 +16,7 @@ from hltp.errors import UserError
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
 COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "params", "bench",
-                             "energy")
+                             "energy", "checkpoint")
 
 
 def build_parser() -> argparse.ArgumentParser:
