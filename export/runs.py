@@ -13,6 +13,7 @@ from pathlib import Path
 
 from torch import nn
 
+from hltp.models.summary import count_parameters
 
 @dataclass
 class LoadedRun:
@@ -23,7 +24,7 @@ class LoadedRun:
 
     @property
     def params(self) -> int:
-        return sum(p.numel() for p in self.model.parameters())
+        return count_parameters(self.model)
 
 
 def load_run(run: str | Path) -> LoadedRun:

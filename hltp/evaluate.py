@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from hltp.data.batch import TrajBatch
 from hltp.metrics import TrajectoryMetrics
+from hltp.models.summary import count_parameters
 
 HALF_HISTORY_STEPS = 8
 SCORED_MULTIMODAL = "most likely predicted maneuver (argmax of predicted lon x lat probabilities)"
@@ -88,10 +89,6 @@ def evaluate(model: nn.Module, samples, *, batch_size: int = 1024, device: str |
         bar.close()
         model.train(was_training)
     return metrics if metrics is not None else TrajectoryMetrics()
-
-
-def count_parameters(model: nn.Module) -> int:
-    return sum(p.numel() for p in model.parameters())
 
 
 def build_report(metrics: TrajectoryMetrics, *, model: str, data_hash: str, split: str,

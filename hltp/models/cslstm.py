@@ -23,9 +23,9 @@ end of the batch's history), T_f future steps, G = 39 grid cells
 (lane * 13 + row), K neighbours present in the batch, E encoder size,
 M = n_lon * n_lat modes.
 
->>> import torch
+>>> from hltp.models.summary import count_parameters
 >>> model = CSLSTM(CSLSTMConfig())
->>> sum(p.numel() for p in model.parameters())
+>>> count_parameters(model)
 194954
 """
 

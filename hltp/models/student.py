@@ -33,6 +33,7 @@ from torch import Tensor, nn
 from hltp.data.batch import AGENTS, TrajBatch
 from hltp.models.decoder import DecoderConfig, MultimodalDecoder, last_step
 from hltp.models.output import Prediction
+from hltp.models.summary import count_parameters
 from hltp.models.visual_pooling import pooled_visual
 
 VISUAL_FEATURES = 4
@@ -84,7 +85,7 @@ class Student(nn.Module):
                                          multimodal=cfg.multimodal, fut_steps=cfg.fut_steps)
 
     def num_parameters(self) -> int:
-        return sum(p.numel() for p in self.parameters())
+        return count_parameters(self)
 
     def encode(self, batch: TrajBatch) -> Tensor:
         """(B, E) encoding of the last ``hist_steps`` steps of ``batch``."""

@@ -1,9 +1,9 @@
-"""Parameter counts of a model, per top-level module, as data and as a table.
+"""Parameter counts of a model: in all, per top-level module, and as a table.
 
 >>> from torch import nn
 >>> model = nn.Sequential(nn.Linear(4, 3), nn.ReLU(), nn.Linear(3, 1))
->>> parameter_counts(model)
-{'0': 15, '1': 0, '2': 4}
+>>> parameter_counts(model), count_parameters(model)
+({'0': 15, '1': 0, '2': 4}, 19)
 >>> print(parameter_table("mlp", parameter_counts(model)))
 mlp    parameters
 -----  ----------
@@ -45,6 +45,12 @@ def parameter_counts(model: nn.Module) -> dict[str, int]:
     if own:
         counts[OWN] = own
     return counts
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Exact number of parameters of ``model``, shared ones counted once: the one count
+    that ``hltp params``, evaluation reports and exports give."""
+    return sum(parameter_counts(model).values())
 
 
 def parameter_table(title: str, counts: dict[str, int]) -> str:

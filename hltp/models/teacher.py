@@ -38,6 +38,7 @@ from hltp.models.decoder import DecoderConfig, MultimodalDecoder, last_step
 from hltp.models.fusion import FusionConfig, FusionModule
 from hltp.models.output import Prediction
 from hltp.models.spatial import SpatialConfig, SpatialEncoder
+from hltp.models.summary import count_parameters
 from hltp.models.temporal import QUARTERS, TemporalConfig, TemporalEncoder
 from hltp.models.visual_pooling import pooled_visual
 
@@ -82,7 +83,7 @@ class Teacher(nn.Module):
                                          multimodal=cfg.multimodal, fut_steps=cfg.fut_steps)
 
     def num_parameters(self) -> int:
-        return sum(p.numel() for p in self.parameters())
+        return count_parameters(self)
 
     def forward(self, batch: TrajBatch) -> Prediction:
         hidden, aux, drift = self.encode(batch)
