@@ -77,6 +77,7 @@ def _throughput(t: Timing, batch: int) -> dict[str, float]:
 def _runners(model: nn.Module, backend: str, onnx_path: Path | None, threads: int) -> Callable:
     """``make(batch) -> call`` for one backend."""
     from hltp_export.onnx import HEAD_NAMES, batch_inputs, ort_session
+    from hltp_export.samples import model_hist_steps
 
     if backend == "eager":
         def make(batch):
@@ -94,6 +95,7 @@ def _runners(model: nn.Module, backend: str, onnx_path: Path | None, threads: in
         names = [i.name for i in session.get_inputs()]
 
         def make(batch):
+            batch = batch.last_steps(model_hist_steps(model, batch.hist_len))  # the graph's history
             feed = {n: t.numpy() for n, t in batch_inputs(batch).items() if n in names}
             return lambda: session.run(heads, feed)
         return make

@@ -14,7 +14,10 @@ def register(subparsers) -> None:
         help="export a trained run to ONNX (dynamic batch), optionally verified with onnxruntime",
         description=(
             "Export the model of a run folder to ONNX with a dynamic batch axis. "
-            "--streaming exports the student's single time step (x_t, state) -> (out_t, state'). "
+            "--inputs tracks exports a graph that starts from positions (no hltp needed to run "
+            "it). --streaming exports the student's single time step (x_t, state) -> (out_t, state'). "
+            "Every graph carries metadata_props (units, rates, output layout, classes, versions) "
+            "and a doc string on each input and output. "
             "--verify runs onnx.checker and onnxruntime on samples of the run's data "
             "(synthetic batches when it is gone) and compares with PyTorch; exit code 1 when "
             "parity fails."
@@ -24,6 +27,10 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, metavar="FILE.onnx", help="ONNX file to write")
     p.add_argument("--opset", type=int, default=None, metavar="N",
                    help="ONNX opset, 18 or newer (default: the exporter's, 20 with torch 2.13)")
+    p.add_argument("--inputs", choices=["features", "tracks"], default="features",
+                   help="graph inputs: 'features', the scene tensors S, H, M of prepared data "
+                        "(default), or 'tracks', the target's and up to N neighbours' positions "
+                        "in metres at 5 Hz with their lanes and mask, S, H, M built in-graph")
     p.add_argument("--streaming", action=argparse.BooleanOptionalAction, default=False,
                    help="export the student's single step with explicit state")
     p.add_argument("--verify", action=argparse.BooleanOptionalAction, default=False,
@@ -38,29 +45,44 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from hltp.io import atomic_write_json
     from hltp_export.onnx import ExportError, export_onnx, verify_onnx, verify_streaming
+    from hltp_export.metadata import describe
     from hltp_export.runs import load_run
     from hltp_export.samples import sample_batch
+    from hltp_export.tracks import export_tracks, pooling_config, prepared_kinematics, verify_tracks
 
     if args.samples < 1:
         raise UserError(f"--samples must be at least 1, got {args.samples}")
     if args.opset is not None and args.opset < 18:
         raise UserError(f"--opset {args.opset}: the exporter (torch dynamo) writes opset 18 or newer")
+    if args.streaming and args.inputs == "tracks":
+        raise UserError("--streaming takes the scene features of one step; it has no --inputs tracks")
     loaded = load_run(args.run)
     data_dir = args.data or loaded.data_dir
     batch, source = sample_batch(args.samples, data_dir)
+    graph = "streaming" if args.streaming else args.inputs
+    pooling = pooling_config(data_dir)
     try:
-        report = export_onnx(loaded.model, batch, args.out, opset=args.opset, streaming=args.streaming)
+        if graph == "tracks":
+            report = export_tracks(loaded.model, batch, args.out, pooling=pooling, opset=args.opset)
+        else:
+            report = export_onnx(loaded.model, batch, args.out, opset=args.opset, streaming=args.streaming)
     except ExportError as e:
         print(f"hltp-export: error: {e}", file=sys.stderr)
         return 1
+    describe(args.out, loaded.kind, loaded.model, graph=graph, hist_len=batch.hist_len,
+             fut_len=batch.fut_len, pooling=pooling)
     print(f"wrote {report.path}: {loaded.kind}, opset {report.opset}, {report.size_bytes / 1e6:.2f} MB, "
           f"{report.seconds:.1f} s")
     print("inputs:  " + ", ".join(f"{k} {v}" for k, v in report.inputs.items()))
     print("outputs: " + ", ".join(f"{k} {v}" for k, v in report.outputs.items()))
     ok = True
     if args.verify:
-        check = verify_streaming if args.streaming else verify_onnx
-        result = check(loaded.model, args.out, batch, source=source)
+        if graph == "tracks":
+            result = verify_tracks(loaded.model, args.out, batch, pooling=pooling, source=source,
+                                   kinematics=prepared_kinematics(data_dir, args.samples))
+        else:
+            check = verify_streaming if args.streaming else verify_onnx
+            result = check(loaded.model, args.out, batch, source=source)
         report.verify = result.to_dict()
         ok = result.ok
         errs = ", ".join(f"{k} {v:.2e} ({result.max_scaled_err[k]:.2e})" for k, v in result.max_abs_err.items())
@@ -68,6 +90,11 @@ def run(args: argparse.Namespace) -> int:
               f"max |ort - torch| (/ max(1, |torch|)): {errs}; tolerance {result.tolerance:g}")
         print(f"spikes: {result.spike_mismatches} of {result.spikes_compared} differ "
               f"({result.spike_mismatches_near_threshold} within 1e-5 of the threshold)")
+        if graph == "tracks":
+            gap = result.from_positions
+            print(f"kinematics from positions vs the prepared ones ('hltp eval'): max |traj mean| "
+                  f"difference {gap['max_abs_traj_mean_m']:.3g} m; RMSE {gap['rmse_graph_m']:.4f} m "
+                  f"vs {gap['rmse_eval_m']:.4f} m on these samples")
         for problem in result.problems:
             print(f"FAILED: {problem}")
         print("parity: " + ("ok" if ok else "FAILED"))

@@ -41,6 +41,7 @@ import torch
 from torch import Tensor, nn
 
 from hltp.data.batch import TrajBatch
+from hltp_export.samples import model_hist_steps
 
 INPUT_FIELDS = ("hist", "nbr_hist", "nbr_mask", "visual", "visual_weight", "context", "agent_mask")
 HEAD_NAMES = ("traj", "lat_prob", "lon_prob")
@@ -180,6 +181,7 @@ def export_onnx(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *, 
     path.parent.mkdir(parents=True, exist_ok=True)
     model = model.eval()
     batch = repeat_to(sample_batch, max(2, len(sample_batch)))
+    batch = batch.last_steps(model_hist_steps(model, batch.hist_len))  # the model's own history
     dim = torch.export.Dim("batch", min=1)
     start = time.perf_counter()
     if streaming:
@@ -291,6 +293,7 @@ def verify_onnx(model: nn.Module, path: str | Path, batch: TrajBatch, *, source:
         return report
     session = ort_session(path)
     model = model.eval()
+    batch = batch.last_steps(model_hist_steps(model, batch.hist_len))
     has_probs = any(o.name == "lat_prob" for o in session.get_outputs())
     flat = FlatPredictor(model, batch.fut_len, multimodal=has_probs)
     inputs = batch_inputs(batch)

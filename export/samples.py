@@ -65,15 +65,20 @@ def synthetic_batch(size: int, *, hist_steps: int = HIST_STEPS, fut_steps: int =
     )
 
 
-def data_batch(data_dir: str | Path, size: int, *, split: str = "test", seed: int = 0) -> TrajBatch:
-    """``size`` samples drawn without replacement from a prepared dataset's ``split``."""
+def data_samples(data_dir: str | Path, size: int, *, split: str = "test", seed: int = 0):
+    """``(SampleSet, idx)``: ``size`` samples drawn without replacement from ``split``."""
     from hltp.data.dataset import open_prepared
 
     samples = open_prepared(data_dir).split(split)
     if len(samples) == 0:
         raise UserError(f"{data_dir}: split {split!r} has no samples")
     rng = np.random.default_rng(seed)
-    idx = np.sort(rng.choice(len(samples), size=min(size, len(samples)), replace=False))
+    return samples, np.sort(rng.choice(len(samples), size=min(size, len(samples)), replace=False))
+
+
+def data_batch(data_dir: str | Path, size: int, *, split: str = "test", seed: int = 0) -> TrajBatch:
+    """``size`` samples drawn without replacement from a prepared dataset's ``split``."""
+    samples, idx = data_samples(data_dir, size, split=split, seed=seed)
     return samples.batch(idx)
 
 
@@ -83,6 +88,13 @@ def sample_batch(size: int, data_dir: str | Path | None = None, *, split: str = 
     if data_dir is not None:
         return data_batch(data_dir, size, split=split, seed=seed), f"{data_dir} ({split})"
     return synthetic_batch(size, seed=seed), "synthetic"
+
+
+def model_hist_steps(model: torch.nn.Module, available: int) -> int:
+    """History steps ``model`` reads: its config's ``hist_steps`` (the student's 8), else
+    all ``available``; a graph takes exactly these."""
+    steps = getattr(getattr(model, "cfg", None), "hist_steps", None)
+    return available if steps is None else min(int(steps), available)
 
 
 def repeat_to(batch: TrajBatch, size: int) -> TrajBatch:

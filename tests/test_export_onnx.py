@@ -19,7 +19,7 @@ from hltp.models.registry import build_model, default_config
 from hltp.models.student import StudentConfig
 from hltp_export.cli import main as export_main
 from hltp_export.onnx import VerifyReport, _compare_spikes, export_onnx, ort_session, verify_onnx
-from hltp_export.samples import synthetic_batch
+from hltp_export.samples import model_hist_steps, synthetic_batch
 
 
 def small_config(kind: str):
@@ -54,7 +54,7 @@ def exported(request, tmp_path_factory):
 
 def test_export_verifies_on_new_batches(exported) -> None:
     kind, model, path, report = exported
-    assert report.inputs["hist"] == ["batch", 16, 2]
+    assert report.inputs["hist"] == ["batch", 8 if kind == "student" else 16, 2]  # its own history
     assert report.outputs["traj"] == ["batch", 6, 25, 5]
     # One self-contained file holding every weight (float32), no external-data sidecar.
     assert list(path.parent.iterdir()) == [path]
@@ -74,6 +74,7 @@ def test_export_verifies_on_new_batches(exported) -> None:
 def test_batch_axis_is_dynamic(exported, batch_size: int) -> None:
     _, model, path, _ = exported
     batch = synthetic_batch(batch_size, seed=7)
+    batch = batch.last_steps(model_hist_steps(model, batch.hist_len))  # what the graph takes
     session = ort_session(path)
     feed = {i.name: getattr(batch, i.name).numpy() for i in session.get_inputs()}
     traj = session.run(["traj"], feed)[0]
@@ -165,3 +166,40 @@ def test_streaming_without_fourier_features(tmp_path: Path) -> None:
     result = verify_streaming(student, report.path, synthetic_batch(5, seed=4))
     assert result.ok, result.problems
     assert result.spikes_compared == 8 * 5 * 16
+
+
+def _python_block(markdown: Path, contains: str) -> str:
+    blocks = markdown.read_text().split("```python\n")[1:]
+    return next(b.split("```")[0] for b in blocks if contains in b)
+
+
+def test_streaming_graph_is_documented_and_the_readme_snippet_runs_at_any_size(tmp_path: Path, monkeypatch) -> None:
+    import onnx
+
+    run = write_run(tmp_path, "student")  # H = 16, not the default 128
+    assert export_main(["onnx", str(run), "--out", str(tmp_path / "student_step.onnx"), "--streaming"]) == 0
+    proto = onnx.load(str(tmp_path / "student_step.onnx"))
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert meta["hltp.graph"] == "streaming" and meta["history_steps"] == "8"
+    assert all(v.doc_string for v in [*proto.graph.input, *proto.graph.output])
+    batch = synthetic_batch(1, seed=3).last_steps(8)
+    observations = [(batch.visual[:, :, t].numpy(), batch.visual_weight[:, :, t].numpy(),
+                     batch.agent_mask.numpy()) for t in range(8)]
+    monkeypatch.chdir(tmp_path)
+    scope = {"observations": observations}
+    exec(_python_block(Path(__file__).resolve().parents[1] / "export" / "README.md", "student_step.onnx"), scope)
+    assert scope["traj"].shape == (1, 6, 25, 5) and np.isfinite(scope["traj"]).all()
+
+
+def test_features_graph_carries_metadata_and_docs(exported) -> None:
+    import onnx
+
+    from hltp_export.metadata import describe
+
+    kind, model, path, _ = exported
+    meta = describe(path, kind, model, graph="features", hist_len=16, fut_len=25)
+    proto = onnx.load(str(path))
+    assert {p.key: p.value for p in proto.metadata_props} == meta
+    assert meta["history_steps"] == ("8" if kind == "student" else "16")
+    assert all(v.doc_string for v in [*proto.graph.input, *proto.graph.output])
+    assert "mu_x, mu_y" in next(v.doc_string for v in proto.graph.output if v.name == "traj")

@@ -88,6 +88,19 @@ class SampleSet:
         rows = self._arrays["target"][np.asarray(idx, dtype=np.int64)]
         return {k: np.asarray(self._tracks[k][rows]) for k in ("recording", "vehicle", "frame")}
 
+    def kinematics(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        """Speed ``v``, acceleration ``a`` and ``heading`` (B, A, T) float32 of every
+        agent of the samples at ``idx`` over the history, 0 for empty cells: the values
+        :meth:`batch` builds S and M from (agent 0 the target, 1 + g grid cell g)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        agents = np.concatenate([self._arrays["target"][idx][:, None].astype(np.int64),
+                                 self._arrays["nbrs"][idx].astype(np.int64)], 1)   # (B, A)
+        present = agents >= 0
+        rows = np.where(present, agents, 0)[..., None] + self._hist_off             # (B, A, T)
+        rows = np.where(present[..., None], rows, 0)
+        return {k: np.where(present[..., None], self._tracks[k][rows], 0).astype(np.float32)
+                for k in ("v", "a", "heading")}
+
     def batch(self, idx: np.ndarray) -> TrajBatch:
         """The samples at ``idx`` (integer indices into this split) as tensors."""
         idx = np.asarray(idx, dtype=np.int64)
