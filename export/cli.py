@@ -6,7 +6,7 @@ import argparse
 import importlib
 import sys
 
-from hltp.cli import run_command
+from hltp.cli import run_command, version_line
 
 # Subcommand modules under hltp_export, each with register(subparsers).
 COMMANDS: tuple[str, ...] = ("cli_onnx", "cli_nir")
@@ -14,6 +14,7 @@ COMMANDS: tuple[str, ...] = ("cli_onnx", "cli_nir")
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hltp-export", description="Export trained HLTP++ models.")
+    parser.add_argument("--version", action="version", version=version_line("hltp-export"))
     sub = parser.add_subparsers(dest="command", metavar="FORMAT", required=True)
     for name in COMMANDS:
         importlib.import_module(f"hltp_export.{name}").register(sub)

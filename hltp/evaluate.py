@@ -18,10 +18,9 @@ from typing import Callable, Iterator
 import numpy as np
 import torch
 from torch import nn
-from tqdm import tqdm
-
 from hltp.data.batch import TrajBatch
 from hltp.metrics import TrajectoryMetrics
+from hltp.progress import progress as progress_bar
 from hltp.models.summary import count_parameters
 
 HALF_HISTORY_STEPS = 8
@@ -76,7 +75,7 @@ def evaluate(model: nn.Module, samples, *, batch_size: int = 1024, device: str |
     model.eval()
     metrics = None
     n = len(samples) if indices is None else len(indices)
-    bar = tqdm(total=n, desc="eval", unit="sample", disable=not progress, leave=False)
+    bar = progress_bar(total=n, desc="eval", unit="sample", enabled=progress)
     try:
         for batch in iter_batches(samples, batch_size, indices):
             if metrics is None:

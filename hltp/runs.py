@@ -72,6 +72,7 @@ class TrainRequest:
     seed: int | None = None
     device: str | None = None
     resume: bool = False
+    progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -148,12 +149,15 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
             cfg.train.epochs = req.epochs
         if req.device is not None:
             cfg.train.device = req.device
+        if req.progress is not None:
+            cfg.train.progress = req.progress
         model_cfg = from_dict(type(registry.default_config(req.kind)), cfg.model)
         objective_cfg = from_dict(type(registry.default_objective_config(req.kind)), cfg.objective)
         teacher_run = cfg.teacher.get("run")
         alone = bool(cfg.teacher.get("alone", False))
     else:
-        flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device}
+        flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device,
+                 "progress": req.progress}
         train_cfg = resolve_train_config(req.config_file, req.overrides, flags)
         model_cfg = resolve_section("model", registry.default_config(req.kind), req.config_file,
                                     req.overrides)

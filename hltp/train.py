@@ -26,8 +26,6 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
-from tqdm import tqdm
-
 from hltp import checkpoint as ck
 from hltp.data.loader import EpochBatches, subsample
 from hltp.distributed import DistEnv
@@ -35,6 +33,7 @@ from hltp.errors import UserError
 from hltp.evaluate import iter_batches
 from hltp.io import atomic_write_json, atomic_write_text
 from hltp.metrics import MeanAccumulator, TrajectoryMetrics
+from hltp.progress import progress, write
 from hltp.run_config import RunConfig
 
 
@@ -175,8 +174,8 @@ class Trainer:
         tc, env = self.tc, self.env
         batches = EpochBatches(self.train_set, self.train_idx, self.local_batch, seed=tc.seed,
                                epoch=self.epoch, rank=env.rank, world=env.world)
-        bar = tqdm(total=len(batches), initial=self.step_in_epoch, unit="batch", leave=False,
-                   desc=f"epoch {self.epoch + 1}/{tc.epochs}", disable=not (tc.progress and env.is_main))
+        bar = progress(total=len(batches), initial=self.step_in_epoch, unit="batch",
+                       desc=f"epoch {self.epoch + 1}/{tc.epochs}", enabled=tc.progress and env.is_main)
         self.objective.train()
         t0, seen = time.perf_counter(), 0
         for batch in batches.iterate(self.step_in_epoch):
@@ -253,7 +252,7 @@ class Trainer:
                         if isinstance(v, (int, float)) and np.isfinite(v):
                             writer.add_scalar(k, v, self.epoch)
                 if self.env.is_main:
-                    tqdm.write(_epoch_line(row))
+                    write(_epoch_line(row))
         finally:
             if writer is not None:
                 writer.close()

@@ -16,7 +16,7 @@ from hltp.errors import UserError
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
 COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "params", "bench",
-                             "energy", "checkpoint")
+                             "energy", "predict", "checkpoint")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,10 +24,24 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hltp",
         description="HLTP++ trajectory prediction: data, training, evaluation, deployment.",
     )
+    parser.add_argument("--version", action="version", version=version_line("hltp"))
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         importlib.import_module(f"hltp.cli.{name}").register(sub)
     return parser
+
+
+def version_line(prog: str) -> str:
+    """``PROG hltp X (fasnn Y, torch Z)`` from the installed distributions (imports none of them)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return f"{prog} {installed('hltp')} (fasnn {installed('fasnn')}, torch {installed('torch')})"
 
 
 def run_command(func, args: argparse.Namespace, prog: str) -> int:
@@ -38,7 +52,9 @@ def run_command(func, args: argparse.Namespace, prog: str) -> int:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
+        # On a terminal a bar may be mid-line: start a fresh one so the message stands alone.
+        lead = "\n" if sys.stderr.isatty() else ""
+        print(f"{lead}{prog}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         # Output piped into e.g. `head` that closed early: not an error of ours.

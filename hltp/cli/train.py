@@ -34,6 +34,9 @@ def register(subparsers) -> None:
     p.add_argument("--device", choices=["cpu", "cuda"], help="device (default cpu)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bars (default: train.progress, on); in a file or log one line "
+                        "every 10 s; TQDM_DISABLE=1 also turns them off")
     p.set_defaults(func=run)
 
 
@@ -44,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
         kind=args.kind, data=args.data, out=args.out, teacher=args.teacher, alone=args.no_teacher,
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
+        progress=args.progress,
     ))
     if history and os.environ.get("RANK", "0") == "0":
         last = history[-1]

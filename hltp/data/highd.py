@@ -218,7 +218,7 @@ def read_highd(files: list[Path], report: ReadReport, options) -> Tracks:
     """Read every highD recording named by ``files`` (any of its three files)."""
     prefixes = recording_prefixes(files)
     if options.progress:
-        from tqdm import tqdm
+        from hltp.progress import progress
 
-        prefixes = tqdm(prefixes, desc="read highd", unit="recording")
+        prefixes = progress(prefixes, desc="read highd", unit="recording")
     return Tracks.concat([_read_one(p, report, options) for p in prefixes])

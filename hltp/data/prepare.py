@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from tqdm import tqdm
 
 from hltp.config import to_dict
 from hltp.data.batch import GRID_CELLS
@@ -43,6 +42,7 @@ from hltp.data.schema import FRAME_PERIOD_S, PresetSamples, ReadReport, Tracks
 from hltp.data.splits import SPLIT_NAMES, SplitConfig, assign_splits
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
+from hltp.progress import progress as progress_bar
 
 
 @dataclass
@@ -206,8 +206,8 @@ def write_prepared(tracks: Tracks, preset: PresetSamples | None, cfg: PrepareCon
     rdtype = row_dtype(len(tracks))
     n_lat, n_lon = len(LAT_NAMES), table.n_lon
     splits: dict[str, Any] = {}
-    bar = tqdm(total=len(table.target), desc="neighbour grids", unit="sample", unit_scale=True,
-               disable=not progress)
+    bar = progress_bar(total=len(table.target), desc="neighbour grids", unit="sample", unit_scale=True,
+                       enabled=progress)
     for k, name in enumerate(SPLIT_NAMES):
         sel = np.flatnonzero(table.split == k)
         (folder / name).mkdir()
@@ -275,7 +275,7 @@ def prepare(fmt: str, paths: list[str | Path], out: str | Path, cfg: PrepareConf
     check_destination(out)
     total = sum(f.stat().st_size for f in files)
     t_hash = time.perf_counter()
-    with tqdm(total=total, desc="hash inputs", unit="B", unit_scale=True, disable=not progress) as bar:
+    with progress_bar(total=total, desc="hash inputs", unit="B", unit_scale=True, enabled=progress) as bar:
         inputs = describe_inputs(files, bar.update)
     config = run_config(fmt, cfg)
     key = cache_key(inputs, config)

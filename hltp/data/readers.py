@@ -109,9 +109,9 @@ def expand_inputs(fmt: str, paths: Iterable[str | Path]) -> list[Path]:
 def _progress(items: list[Path], options: ReadOptions, fmt: str):
     if not options.progress:
         return items
-    from tqdm import tqdm
+    from hltp.progress import progress
 
-    return tqdm(items, desc=f"read {fmt}", unit="file")
+    return progress(items, desc=f"read {fmt}", unit="file")
 
 
 def _merge_presets(parts: list[tuple[int, PresetSamples]]) -> PresetSamples | None:

@@ -166,14 +166,14 @@ def write_simulation(result: SimulationResult, out_dir: str | Path,
 
 def simulate_to_folder(cfg: SimulationConfig, out_dir: str | Path,
                        progress: bool = False) -> tuple[Path, Path, dict]:
-    """Simulate ``cfg`` (with a tqdm bar if ``progress``) and write it into ``out_dir``."""
+    """Simulate ``cfg`` (with a progress bar if ``progress``) and write it into ``out_dir``."""
     check_output_folder(Path(out_dir))
     make_folder(Path(out_dir))
     if not progress:
         return write_simulation(simulate(cfg), out_dir)
-    from tqdm import tqdm
+    from hltp.progress import progress as progress_bar
 
-    with tqdm(total=total_steps(cfg), desc="simulate", unit="step") as bar:
+    with progress_bar(total=total_steps(cfg), desc="simulate", unit="step") as bar:
         result = simulate(cfg, bar.update)
-    with tqdm(total=len(result.vid), desc="write", unit="row", unit_scale=True) as bar:
+    with progress_bar(total=len(result.vid), desc="write", unit="row", unit_scale=True) as bar:
         return write_simulation(result, out_dir, bar.update)

@@ -1,0 +1,60 @@
+"""``hltp predict``: a run's predictions on a prepared split, one row per sample and mode."""
+
+from __future__ import annotations
+
+import argparse
+
+from hltp.errors import UserError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "predict",
+        help="write a run's predictions on a prepared split to Parquet or CSV",
+        description=(
+            "Run a trained model on a prepared split and write one row per sample and mode: "
+            "split, sample, recording, vehicle, frame, time_s, mode, lat, lon, mode_prob, "
+            "most_likely, lat_prob_<class>, lon_prob_<class>, then mu_x_k, mu_y_k, sigma_x_k, "
+            "sigma_y_k, rho_k for future step k = 1 .. T_f (k * 0.2 s ahead; metres relative to "
+            "the target's present position, x lateral, y longitudinal)."
+        ),
+    )
+    p.add_argument("run", metavar="RUN", help="run folder written by 'hltp train'")
+    p.add_argument("--data", required=True, metavar="DIR", help="prepared dataset folder ('hltp prepare --out')")
+    p.add_argument("--split", default="test", help="split to predict (default: test)")
+    p.add_argument("--out", required=True, metavar="FILE.parquet|FILE.csv",
+                   help="table to write (format from the suffix)")
+    p.add_argument("--max-samples", type=int, default=0, metavar="N",
+                   help="predict a seeded random subset of N samples (default 0: all)")
+    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
+                   help="show a progress bar (TQDM_DISABLE=1 also turns it off)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hltp.data.loader import subsample
+    from hltp.evaluate import open_split
+    from hltp.predict import SUFFIXES, predict_table, write_table
+    from hltp.progress import progress
+    from hltp.run_config import check_data_fits
+    from hltp.runs import load_run_model
+
+    if Path(args.out).suffix not in SUFFIXES:
+        raise UserError(f"--out {args.out}: expected a .parquet or .csv file")
+    if args.max_samples < 0:
+        raise UserError(f"--max-samples must be >= 0, got {args.max_samples}")
+    model, ckpt, model_cfg = load_run_model(args.run)
+    manifest, samples = open_split(args.data, args.split)
+    check_data_fits(manifest, model_cfg, str(args.data))
+    idx = subsample(len(samples), args.max_samples, 0)
+    with progress(total=len(idx), desc="predict", unit="sample", enabled=args.progress) as bar:
+        table = predict_table(model, samples, list(manifest["recordings"]), split=args.split,
+                              batch_size=args.batch_size, device=args.device, indices=idx, progress=bar)
+    write_table(table, args.out)
+    print(f"wrote {args.out}: {table['sample'].nunique()} samples x {table['mode'].nunique()} modes "
+          f"= {len(table)} rows ({ckpt['kind']}, split {args.split})")
+    return 0
