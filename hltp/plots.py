@@ -205,3 +205,19 @@ def plot_kdm_curves(runs: dict[str, str | Path], out: str | Path, *, title: str)
             ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=9)
     return save_figure(fig, out, also=("svg",))
+
+
+def plot_cost_accuracy(points: dict[str, tuple[float, list[float], int]], out: str | Path, *, title: str) -> Path:
+    """Average RMSE (mean ± seed std) against energy per sample (log scale), one point per model;
+    ``points``: name -> (energy in nJ, per-seed average RMSE, parameter count)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for name, (energy, avgs, params) in points.items():
+        mean, std = _mean_std(np.asarray(avgs, dtype=float)[:, None])
+        ax.errorbar([energy], mean, yerr=std, marker="o", capsize=3, label=f"{name} ({params / 1e3:.1f}K params)")
+    ax.set_xscale("log")
+    ax.set(xlabel="energy per sample, fp32 (nJ, log scale)", ylabel="average RMSE 1-5 s (m)")
+    ax.set_title(title, fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return save_figure(fig, out, also=("svg",))

@@ -86,3 +86,108 @@ def test_another_budget_in_the_same_folder_is_refused(tiny, capsys):
     experiment("comparison", tiny, capsys)
     assert main(["experiment", "comparison", "--data", str(data), "--out", str(out), "--budget", "cpu"]) == 2
     assert "budget 'tiny'" in capsys.readouterr().err
+
+
+def test_complexity_rows_cost_columns_and_cached_reports(tiny, capsys):
+    data, out = tiny
+    result, _ = experiment("complexity", tiny, capsys)
+    assert [r["run"] for r in result["rows"]] == ["cslstm", "teacher", "student_alone", "student"]
+    assert result["tables"][0]["head"][1:6] == ["Param. (K)", "MACs/sample", "SOPs/sample", "Energy fp32 (nJ)",
+                                                "Latency b=1 (ms)"]
+    for row in result["rows"]:
+        energy = json.loads((out / "measure" / f"energy_{row['run']}-seed0.json").read_text())
+        assert row["params"] == energy["params"] > 0 and row["macs_per_sample"] == energy["macs_per_sample"]
+        assert row["latency_ms"] > 0 and row["paper_params_k"] == paper.COMPLEXITY[
+            {"cslstm": "CS-LSTM", "teacher": "HLTP++(TM)", "student_alone": "HLTP++(SM)", "student": "HLTP++"}[
+                row["run"]]][0]
+    student, alone = result["rows"][3], result["rows"][2]
+    assert student["params"] == alone["params"]  # KDM changes the training, not the model
+    stamp = (out / "measure" / "bench_student-seed0.json").stat().st_mtime_ns
+    experiment("complexity", tiny, capsys)
+    assert (out / "measure" / "bench_student-seed0.json").stat().st_mtime_ns == stamp  # reused, not re-timed
+
+
+def test_ablation_columns_a_to_g_in_the_papers_layout(tiny, capsys):
+    result, _ = experiment("ablation", tiny, capsys)
+    assert [r["method"] for r in result["rows"]] == ["A", "B", "C", "D", "E", "F", "G teacher", "G student"]
+    runs = {r["method"]: (r["run"], r["compared_with"]) for r in result["rows"]}
+    assert runs["A"] == ("teacher_no_visual_pooling", "G teacher") and runs["F"] == ("student_alone", "G student")
+    table = result["tables"][0]
+    assert [row[0] for row in table["rows"]] == ["1", "2", "3", "4", "5", "AVG", "Δ AVG vs its full model"]
+    assert len(table["head"]) == 9 and all(len(row) == 9 for row in table["rows"])
+    assert result["tables"][1]["rows"][5][1] == "1.77/0.38"  # the paper's A, AVG, NGSIM/HighD
+    assert result["rows"][0]["paper_HighD_5s"] == 0.78
+
+
+def test_fasnn_ablation_rows_and_switches(tiny, capsys):
+    result, _ = experiment("fasnn-ablation", tiny, capsys)
+    rows = {r["model"]: r for r in result["rows"]}
+    assert list(rows) == ["FA-SNN", "F-SNN", "A-SNN", "SNN"]
+    assert (rows["F-SNN"]["ast"], rows["F-SNN"]["ft"], rows["A-SNN"]["ast"], rows["A-SNN"]["ft"]) == (
+        False, True, True, False)
+    assert rows["FA-SNN"]["run"] == "student" and rows["SNN"]["paper_NGSIM_avg"] == 1.73
+    configs = {r["run"]: r["config"]["model"] for r in result["runs"] if r["seed"] == 0}
+    assert configs["student_snn"]["adaptive_threshold"] is False and configs["student_snn"]["fourier"] is False
+
+
+def test_missing_columns_per_gap_and_the_curve(tiny, capsys):
+    data, out = tiny
+    result, _ = experiment("missing", tiny, capsys)
+    head = result["tables"][0]["head"]
+    assert head == ["Time (s)", "t_m=0", "t_m=0.4", "t_m=0.8", "t_m=1.2", "t_m=1.6", "t_m=2", "t_m=2.4"]
+    student = [r for r in result["rows"] if r["model"].startswith("student")]
+    assert [r["t_m"] for r in student] == [0.0, 0.4, 0.8, 1.2, 1.6, 2.0, 2.4]
+    assert student[-1]["paper_NGSIM_5s"] == 3.51 and student[0]["paper_NGSIM_5s"] is None
+    assert json.loads((out / "evals" / "student-seed0-missing2.4.json").read_text())["missing_s"] == 2.4
+    assert {r["model"] for r in result["rows"]} == {"student, HLTP++ (KDM)", "teacher, HLTP++(TM)", "CS-LSTM", "CV"}
+    assert (out / "missing.png").read_bytes()[:8] == PNG
+
+
+def test_kdm_curves_one_row_per_epoch_with_learned_weights(tiny, capsys):
+    result, _ = experiment("kdm-curves", tiny, capsys)
+    rows = {r["model"]: r for r in result["rows"]}
+    assert list(rows) == ["teacher", "student alone (no KDM)", "student with KDM"]
+    assert all(r["epoch"] == 1 and r["trajectory_loss_mean"] is not None for r in rows.values())
+    assert rows["teacher"]["w_t_mean"] is None and 0 < rows["student with KDM"]["w_t_mean"]
+
+
+def test_efficiency_lists_unavailable_variants_without_numbers(tiny, capsys):
+    result, _ = experiment("efficiency", tiny, capsys)
+    first, *variants = result["rows"]
+    assert first["available"] and first["run"] == "student" and "avg_mean" in first
+    for row in variants:
+        if not row["available"]:  # the decoder/readout switches are not in this version's student
+            assert "avg_mean" not in row and row["reason"]
+            assert f"{row['variant']}: not available" in " ".join(result["notes"])
+        else:
+            assert row["avg_mean"] > 0 and row["params"] > 0
+
+
+def test_a_killed_run_resumes_and_all_reuses_every_run(tiny, capsys, monkeypatch):
+    from hltp.experiments.budget import BUDGETS
+    from hltp.experiments.runner import Runner, RunSpec
+    from hltp.train import Trainer
+
+    data, out = tiny
+    logs: list[str] = []
+    runner = Runner(data, out, BUDGETS["tiny"], (0,), log=logs.append)
+    spec = RunSpec("killed_probe", "student", alone=True)
+
+    def killed(self):
+        raise KeyboardInterrupt  # as if the process died after the run folder was written
+
+    monkeypatch.setattr(Trainer, "fit", killed)
+    with pytest.raises(KeyboardInterrupt):
+        runner.train(spec, 0)
+    monkeypatch.undo()
+    runner.start_experiment()
+    runner.train(spec, 0)
+    assert logs[-1].startswith("killed_probe seed 0: resuming")
+    assert runner.commands[-1]["status"] == "resumed"
+
+    capsys.readouterr()
+    assert main(["experiment", "all", "--data", str(data), "--out", str(out), *TINY]) == 0
+    printed = capsys.readouterr().out
+    assert "training" not in printed and "resuming" not in printed and "done, reusing" in printed
+    for name in ("comparison", "complexity", "ablation", "fasnn-ablation", "missing", "kdm-curves", "efficiency"):
+        assert (out / f"{name}.md").read_text().startswith("# ")

@@ -7,7 +7,8 @@ import time
 
 
 def register(subparsers) -> None:
-    from hltp.experiments import BUDGETS, EXPERIMENTS
+    from hltp.experiments import EXPERIMENTS
+    from hltp.experiments.budget import BUDGETS
 
     p = subparsers.add_parser(
         "experiment",
@@ -40,7 +41,9 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hltp.errors import UserError
-    from hltp.experiments import Runner, get_budget, run_experiment
+    from hltp.experiments.budget import get_budget
+    from hltp.experiments.runner import Runner
+    from hltp.experiments.suite import run_experiment
 
     budget = get_budget(args.budget)
     seeds = budget.seeds if args.seeds is None else args.seeds

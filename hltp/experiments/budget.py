@@ -34,6 +34,17 @@ TINY_MODEL_OVERRIDES: dict[str, tuple[str, ...]] = {
 
 
 @dataclass(frozen=True)
+class MeasureConfig:
+    """How energy and latency are measured (:func:`hltp.experiments.measure.measure_run`)."""
+
+    energy_samples: int = 256                    # test samples whose operations are counted
+    backends: tuple[str, ...] = ("eager", "onnxruntime")
+    warmup: int = 3
+    repeats: int = 30                            # timed batch-1 calls per backend
+    throughput_repeats: int = 3                  # timed batch-256 calls per backend
+
+
+@dataclass(frozen=True)
 class Budget:
     name: str
     epochs: int
@@ -43,9 +54,7 @@ class Budget:
     max_val_samples: int       # 0 = all
     max_eval_samples: int      # test samples scored (seeded subset, the same for every model); 0 = all
     seeds: int                 # default number of seeds (0, 1, ...)
-    energy_samples: int        # samples counted by the energy report
-    bench_backends: tuple[str, ...]
-    bench_repeats: int         # timed batch-1 calls per backend
+    measure: MeasureConfig     # energy and latency of the complexity and efficiency tables
     model_overrides: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def train_overrides(self, kind: str) -> list[str]:
@@ -59,14 +68,16 @@ class Budget:
 
 BUDGETS: dict[str, Budget] = {
     "tiny": Budget("tiny", epochs=1, batch_size=16, lr=3e-3, max_train_samples=48, max_val_samples=16,
-                   max_eval_samples=64, seeds=2, energy_samples=8, bench_backends=("eager",),
-                   bench_repeats=3, model_overrides=TINY_MODEL_OVERRIDES),
+                   max_eval_samples=64, seeds=2,
+                   measure=MeasureConfig(energy_samples=8, backends=("eager",), warmup=1, repeats=3,
+                                         throughput_repeats=1), model_overrides=TINY_MODEL_OVERRIDES),
     "cpu": Budget("cpu", epochs=2, batch_size=64, lr=2e-3, max_train_samples=8000, max_val_samples=1000,
-                  max_eval_samples=4000, seeds=2, energy_samples=128, bench_backends=("eager", "onnxruntime"),
-                  bench_repeats=30),
+                  max_eval_samples=4000, seeds=2,
+                  measure=MeasureConfig(energy_samples=128)),
     "paper": Budget("paper", epochs=_PAPER.epochs, batch_size=_PAPER.batch_size, lr=_PAPER.lr,
-                    max_train_samples=0, max_val_samples=0, max_eval_samples=0, seeds=3, energy_samples=256,
-                    bench_backends=("eager", "compile", "onnxruntime"), bench_repeats=50),
+                    max_train_samples=0, max_val_samples=0, max_eval_samples=0, seeds=3,
+                    measure=MeasureConfig(backends=("eager", "compile", "onnxruntime"), warmup=10, repeats=50,
+                                          throughput_repeats=10)),
 }
 
 

@@ -1,0 +1,58 @@
+"""Energy and latency of a trained run: ``hltp energy`` and ``hltp bench`` as one library call.
+
+Used by the ``complexity`` and ``efficiency`` experiments and by the demo. Both
+reports are what the commands write with ``--json`` (``energy_<model>.json``,
+``bench_<model>.json``); :func:`measure_run` caches them in files, so a rerun reuses
+them when the run and the settings are unchanged.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from hltp import checkpoint as ck
+from hltp.experiments.budget import MeasureConfig
+from hltp.io import atomic_write_json
+from hltp_energy.latency import BenchConfig, benchmark
+from hltp_energy.report import EnergyConfig, estimate_energy
+from hltp_export.runs import load_run
+from hltp_export.samples import data_batch
+
+
+def _stamp(run: Path, cfg: MeasureConfig) -> dict[str, Any]:
+    """What the cached reports depend on: the checkpoint file and the settings."""
+    stat = ck.checkpoint_path(run).stat()
+    return {"checkpoint_mtime_ns": stat.st_mtime_ns, "checkpoint_bytes": stat.st_size,
+            "settings": json.loads(json.dumps(asdict(cfg)))}
+
+
+def measure_run(run: str | Path, data: str | Path, energy_json: Path, bench_json: Path,
+                cfg: MeasureConfig = MeasureConfig()) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(energy report, bench report)`` of ``run`` on ``data``'s test split, written to the two files."""
+    run = Path(run)
+    stamp = _stamp(run, cfg)
+    if energy_json.exists() and bench_json.exists():
+        energy, bench = json.loads(energy_json.read_text()), json.loads(bench_json.read_text())
+        if energy.get("stamp") == stamp == bench.get("stamp"):
+            return energy, bench
+    loaded = load_run(run)
+    batch = data_batch(data, cfg.energy_samples, split="test")
+    energy = estimate_energy(loaded.model, batch, EnergyConfig(samples=cfg.energy_samples))
+    energy.update(model=loaded.kind, run=str(run), data=str(data), split="test", stamp=stamp)
+    bench = benchmark(loaded.model, batch, BenchConfig(backends=cfg.backends, warmup=cfg.warmup,
+                                                       repeats=cfg.repeats,
+                                                       throughput_repeats=cfg.throughput_repeats))
+    bench.update(model=loaded.kind, run=str(run), params=loaded.params, inputs=f"{data} (test)", stamp=stamp)
+    atomic_write_json(energy_json, energy)
+    atomic_write_json(bench_json, bench)
+    return energy, bench
+
+
+def latency_ms(bench: dict[str, Any]) -> tuple[str, float]:
+    """``(backend, median batch-1 latency in ms)``: onnxruntime where measured, else the first backend."""
+    lat = bench["latency_ms"]
+    backend = "onnxruntime" if "onnxruntime" in lat else next(iter(lat))
+    return backend, lat[backend]["median"]
