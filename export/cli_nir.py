@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from hltp.threads import add_threads_argument
 
 
 def register(subparsers) -> None:
@@ -20,6 +21,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, metavar="FILE.nir", help="NIR (HDF5) file to write")
     p.add_argument("--check", action=argparse.BooleanOptionalAction, default=True,
                    help="read the file back, import it to fasnn and compare spikes (default: on)")
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from hltp.errors import UserError
+from hltp.threads import add_threads_argument, thread_info
 
 
 def register(subparsers) -> None:
@@ -39,6 +40,7 @@ def register(subparsers) -> None:
                    help="prepared dataset for verification samples (default: the run's)")
     p.add_argument("--samples", type=int, default=64, help="samples to verify on (default: 64)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the report as JSON")
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 
@@ -99,5 +101,5 @@ def run(args: argparse.Namespace) -> int:
             print(f"FAILED: {problem}")
         print("parity: " + ("ok" if ok else "FAILED"))
     if args.json:
-        atomic_write_json(args.json, report.to_dict())
+        atomic_write_json(args.json, report.to_dict() | {"threads": thread_info()})
     return 0 if ok else 1

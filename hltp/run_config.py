@@ -41,6 +41,9 @@ class TrainConfig:
     eval_batch_size: int = 1024
     checkpoint_every_steps: int = 0  # also checkpoint mid-epoch every N steps; 0 = epoch ends only
     progress: bool = True
+    # torch intra-/inter-op threads; 0 = as the process has them (hltp train --threads, by default
+    # the available cores / the ranks). The run records the count it trained with.
+    threads: int = 0
     # DDP: CS-LSTM's MSE pre-training epochs leave the maneuver heads without gradients, so
     # unused-parameter detection is on by default (one graph walk per step, cheap at these sizes).
     find_unused_parameters: bool = True

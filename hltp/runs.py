@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import torch
 from torch import nn
 
 from hltp import checkpoint as ck
@@ -21,6 +22,7 @@ from hltp.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
 from hltp.run_config import RunConfig, check_data_fits, resolve_section, resolve_train_config
 from hltp.teacher_cache import taught_split, teacher_hash
+from hltp.threads import apply_threads
 from hltp.train import split_indices
 
 
@@ -73,6 +75,7 @@ class TrainRequest:
     device: str | None = None
     resume: bool = False
     progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
+    threads: int | None = None  # torch threads (hltp.threads.apply_threads); None: as they are
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -151,13 +154,14 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
             cfg.train.device = req.device
         if req.progress is not None:
             cfg.train.progress = req.progress
+        cfg.train.threads = req.threads or 0  # this machine's, not the saved run's
         model_cfg = from_dict(type(registry.default_config(req.kind)), cfg.model)
         objective_cfg = from_dict(type(registry.default_objective_config(req.kind)), cfg.objective)
         teacher_run = cfg.teacher.get("run")
         alone = bool(cfg.teacher.get("alone", False))
     else:
         flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device,
-                 "progress": req.progress}
+                 "progress": req.progress, "threads": req.threads}
         train_cfg = resolve_train_config(req.config_file, req.overrides, flags)
         model_cfg = resolve_section("model", registry.default_config(req.kind), req.config_file,
                                     req.overrides)
@@ -183,6 +187,9 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     train_set, val_set = data.split("train"), data.split("val")
     if len(train_set) == 0:
         raise UserError(f"{req.data}: the train split is empty (prepared with --splits 0,0,100?)")
+    if cfg.train.threads:
+        apply_threads(cfg.train.threads, warn=False)
+    cfg.train.threads = torch.get_num_threads()  # recorded in config.json and the checkpoint
     env = env or init_distributed(cfg.train.device)
     ck.seed_everything(cfg.train.seed)  # identical initial weights on every rank
     model = registry.build_model(req.kind, model_cfg)

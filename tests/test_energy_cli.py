@@ -43,10 +43,12 @@ def student_run(tmp_path_factory) -> tuple[Path, Path]:
 def test_energy_report_keys_and_arithmetic(student_run, tmp_path: Path, capsys) -> None:
     run, prepared = student_run
     out = tmp_path / "energy.json"
-    assert main(["energy", str(run), "--data", str(prepared), "--samples", "32", "--json", str(out)]) == 0
+    assert main(["energy", str(run), "--data", str(prepared), "--samples", "32", "--json", str(out),
+                 "--threads", "1"]) == 0
     printed = capsys.readouterr().out
     assert printed.startswith("| Model | Params (K) |")
     r = json.loads(out.read_text())
+    assert r["threads"]["torch"] == 1
     for key in ("params", "macs_per_sample", "sops_per_sample", "energy_pj", "ann_energy_pj", "firing_rate"):
         assert key in r
     assert r["samples"] == 32

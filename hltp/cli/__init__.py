@@ -13,6 +13,7 @@ import os
 import sys
 
 from hltp.errors import UserError
+from hltp.threads import apply_threads_argument
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
 COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "params", "bench",
@@ -45,8 +46,12 @@ def version_line(prog: str) -> str:
 
 
 def run_command(func, args: argparse.Namespace, prog: str) -> int:
-    """Call ``func(args)``; a :class:`UserError` becomes one line and exit code 2."""
+    """Call ``func(args)``; a :class:`UserError` becomes one line and exit code 2.
+
+    A command with ``--threads`` gets its threads applied first (:mod:`hltp.threads`).
+    """
     try:
+        apply_threads_argument(args)
         return int(func(args) or 0)
     except UserError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)

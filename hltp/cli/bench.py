@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
+from hltp.threads import add_threads_argument
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,7 +16,7 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=50, help="timed calls at batch 1 (default: 50)")
     p.add_argument("--throughput-repeats", type=int, default=10,
                    help="timed calls at batch 256 (default: 10)")
-    p.add_argument("--threads", type=int, default=None, help="intra-op threads (default: torch's)")
+    add_threads_argument(p)
     p.add_argument("--onnx", default=None, metavar="FILE.onnx",
                    help="an exported graph of this run to time (default: export to a temporary file)")
 
@@ -29,8 +30,6 @@ def bench_config(args: argparse.Namespace):
         raise UserError(f"--backends: unknown {', '.join(unknown) or '(none given)'}; known: {', '.join(BACKENDS)}")
     if args.warmup < 0 or args.repeats < 1 or args.throughput_repeats < 1:
         raise UserError("--warmup must be >= 0 and --repeats, --throughput-repeats >= 1")
-    if args.threads is not None and args.threads < 1:
-        raise UserError(f"--threads must be at least 1, got {args.threads}")
     return BenchConfig(backends=backends, warmup=args.warmup, repeats=args.repeats,
                        throughput_repeats=args.throughput_repeats, threads=args.threads)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from hltp.threads import add_threads_argument
 
 
 def register(subparsers) -> None:
@@ -29,6 +30,7 @@ def register(subparsers) -> None:
                    help=f"training samples used per epoch, 0 = all (default {d.max_train_samples})")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show progress bars")
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 

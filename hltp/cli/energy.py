@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
+from hltp.threads import thread_info
 
 
 def register(subparsers) -> None:
@@ -66,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
         timing = benchmark(loaded.model, batch, bench_cfg, onnx_path=args.onnx)
         report.update(latency_ms=timing["latency_ms"], throughput_sps=timing["throughput_sps"],
                       threads=timing["threads"])
+    else:
+        report.update(threads=thread_info())
     print(markdown_table({loaded.kind: report}, preset=args.table_preset))
     rates = ", ".join(f"{k} {v:.4f}" for k, v in report["firing_rate"].items()) or "none (no spiking layers)"
     print(f"firing rate per layer: {rates}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
+from hltp.threads import add_threads_argument, thread_info
 
 
 def register(subparsers) -> None:
@@ -30,6 +31,7 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar")
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 
@@ -51,5 +53,5 @@ def run(args: argparse.Namespace) -> int:
     if report.get("finished") is False:
         print(f"note: {args.run} is not finished; scored its checkpoint after epoch {report['epoch']}")
     if args.json:
-        atomic_write_json(args.json, report)
+        atomic_write_json(args.json, report | {"threads": thread_info()})
     return 0

@@ -7,6 +7,7 @@ import dataclasses
 import typing
 
 from hltp.errors import UserError
+from hltp.threads import add_threads_argument
 
 # ReadOptions fields that become flags of their own name (progress has --progress).
 _READ_FLAG_SKIP = {"progress"}
@@ -73,6 +74,7 @@ def register(subparsers) -> None:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="progress bars")
     _read_option_flags(p)
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 

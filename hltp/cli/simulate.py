@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from hltp.threads import add_threads_argument
 
 
 def register(subparsers) -> None:
@@ -35,6 +36,7 @@ def register(subparsers) -> None:
                         "(repeatable; applied last)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar")
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 

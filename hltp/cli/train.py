@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from hltp.threads import add_threads_argument
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -37,6 +39,7 @@ def register(subparsers) -> None:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bars (default: train.progress, on); in a file or log one line "
                         "every 10 s; TQDM_DISABLE=1 also turns them off")
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 
@@ -48,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
         progress=args.progress,
+        threads=args.threads,
     ))
     if history and os.environ.get("RANK", "0") == "0":
         last = history[-1]

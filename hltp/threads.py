@@ -1,0 +1,120 @@
+"""``--threads N`` for every compute command: one budget of cores, never oversubscribed.
+
+torch's default takes every core of the machine for each process, so two jobs
+on two cores run four busy threads that spin against each other (a small
+teacher fell from ~1,000 to 12 samples/s). Every compute command therefore
+takes ``--threads N`` (:func:`add_threads_argument`); its default,
+:func:`default_threads`, is the cores this process may run on
+(``os.sched_getaffinity``) divided among the DDP ranks of this machine
+(``LOCAL_WORLD_SIZE``) and the data-loading workers. :func:`apply_threads`
+sets torch's intra-op and inter-op threads and ``OMP_NUM_THREADS`` (inherited
+by data workers and subprocesses), and warns in one line on stderr when the
+load average already exceeds the cores.
+
+>>> load_warning(load=3.5, cores=2, threads=2)
+'warning: load average 3.5 already exceeds the 2 available cores; --threads 2 competes with the other jobs (timings will vary)'
+>>> load_warning(load=1.0, cores=2, threads=2) is None
+True
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import TextIO
+
+from hltp.errors import UserError
+
+THREADS_HELP = ("torch intra-/inter-op and OpenMP threads; by default the available cores divided "
+                "among the DDP ranks on this machine")
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity, not the machine's total)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def default_threads(workers: int = 0, ranks: int | None = None) -> int:
+    """The available cores shared by ``ranks`` processes (default ``LOCAL_WORLD_SIZE``),
+    each with ``workers`` data-loading workers besides itself; at least 1.
+
+    >>> default_threads(ranks=1) == available_cores()
+    True
+    """
+    if ranks is None:
+        ranks = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
+    return max(1, available_cores() // (max(1, ranks) * (1 + max(0, workers))))
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
+def add_threads_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--threads N`` (``args.threads``: an int >= 1, or None for the default)."""
+    parser.add_argument("--threads", type=_positive, default=None, metavar="N", help=THREADS_HELP)
+
+
+def load_average() -> float:
+    """The 1-minute load average (0 where the system has none)."""
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
+
+
+def load_warning(*, load: float, cores: int, threads: int) -> str | None:
+    """The warning line when the 1-minute load average exceeds the available cores, else None."""
+    if load <= cores:
+        return None
+    return (f"warning: load average {load:.1f} already exceeds the {cores} available cores; "
+            f"--threads {threads} competes with the other jobs (timings will vary)")
+
+
+def apply_threads(threads: int | None = None, *, workers: int = 0, warn: bool = True,
+                  stream: TextIO | None = None) -> int:
+    """Use ``threads`` (None: :func:`default_threads`) threads in this process; returns the count.
+
+    Inter-op threads can be set only once per process, and not after parallel
+    work began: a later call leaves them as they are (recorded by
+    :func:`thread_info`) instead of failing.
+    """
+    import torch  # here, not at the top: the CLI imports this module to build --help
+
+    n = default_threads(workers) if threads is None else int(threads)
+    if n < 1:
+        raise UserError(f"--threads must be at least 1, got {n}")
+    torch.set_num_threads(n)
+    if torch.get_num_interop_threads() != n:
+        try:
+            torch.set_num_interop_threads(n)
+        except RuntimeError:  # already set, or parallel work already started
+            pass
+    os.environ["OMP_NUM_THREADS"] = str(n)
+    os.environ["MKL_NUM_THREADS"] = str(n)
+    if warn and os.environ.get("LOCAL_RANK", "0") == "0":
+        line = load_warning(load=load_average(), cores=available_cores(), threads=n)
+        if line is not None:
+            print(f"hltp: {line}", file=stream or sys.stderr)
+    return n
+
+
+def thread_info() -> dict[str, int]:
+    """``{"torch", "interop", "cpu_count"}``: the thread counts in use, for JSON reports."""
+    import torch
+
+    return {"torch": torch.get_num_threads(), "interop": torch.get_num_interop_threads(),
+            "cpu_count": available_cores()}
+
+
+def apply_threads_argument(args: argparse.Namespace) -> None:
+    """If the parsed command has ``--threads``, apply it and store the count used in ``args.threads``."""
+    if hasattr(args, "threads"):
+        args.threads = apply_threads(args.threads)
