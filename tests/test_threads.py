@@ -64,7 +64,7 @@ def test_one_line_warning_when_the_load_already_exceeds_the_cores(monkeypatch, c
     assert capsys.readouterr().err == ""
 
 
-COMMANDS = ("simulate", "prepare", "train", "eval", "demo", "bench", "energy")
+COMMANDS = ("simulate", "prepare", "train", "eval", "predict", "demo", "bench", "energy")
 
 
 @pytest.mark.parametrize("command", COMMANDS)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
+from hltp.threads import add_threads_argument
 
 
 def register(subparsers) -> None:
@@ -30,6 +31,7 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar (TQDM_DISABLE=1 also turns it off)")
+    add_threads_argument(p)
     p.set_defaults(func=run)
 
 
