@@ -153,12 +153,13 @@ def annotate(path: str | Path, metadata: dict[str, str], input_docs: dict[str, s
 
 
 def describe(path: str | Path, kind: str, model, *, graph: str, hist_len: int, fut_len: int,
-             pooling=None) -> dict[str, str]:
+             pooling=None, quantization: str | None = None) -> dict[str, str]:
     """Annotate the exported graph of ``model`` at ``path`` (the ``hltp-export onnx`` hook).
 
     ``hist_len``/``fut_len`` are those of the export's sample batch; the graph
     takes the model's own history of them. A tracks graph also records the
-    visual-pooling config it builds H with (``hltp.pooling``). Returns the metadata.
+    visual-pooling config it builds H with (``hltp.pooling``), a quantized one how
+    (``hltp.quantization``). Returns the metadata.
     """
     import dataclasses
 
@@ -172,5 +173,7 @@ def describe(path: str | Path, kind: str, model, *, graph: str, hist_len: int, f
         from hltp_export.tracks import INPUT_DOCS as docs
 
         meta["hltp.pooling"] = json.dumps(dataclasses.asdict(pooling), sort_keys=True)
+    if quantization:
+        meta["hltp.quantization"] = quantization
     annotate(path, meta, docs)
     return meta

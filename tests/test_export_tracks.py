@@ -169,3 +169,27 @@ def test_example_predicts_from_an_ngsim_file_without_hltp(tracks_graph, prepared
     blocked = subprocess.run([sys.executable, "-c", BLOCK_IMPORTS + "import hltp"], capture_output=True,
                              text=True, timeout=60)
     assert blocked.returncode != 0 and "blocked" in blocked.stderr  # the blocker works
+
+
+def test_int8_export_is_measured_against_fp32(prepared, capsys):
+    import onnx
+
+    run = prepared / "student"  # written by the tracks_graph fixture's run
+    if not run.exists():
+        small_student_run(prepared, prepared / "prep")
+    out = prepared / "q.onnx"
+    assert export_main(["onnx", str(run), "--out", str(out), "--inputs", "tracks", "--quantize", "int8",
+                        "--samples", "16", "--json", str(prepared / "q.json")]) == 0
+    printed = capsys.readouterr().out
+    assert "RMSE of the most likely mode: int8" in printed and "batch 256 median" in printed
+    q = json.loads((prepared / "q.json").read_text())["quantization"]
+    assert q["samples"] == 16 and (prepared / "q.fp32.onnx").exists()
+    assert q["size_bytes"]["int8"] < q["size_bytes"]["fp32"]
+    assert 0 < q["max_abs_diff_traj_mean_m"] < 1.0          # int8 noise, not a broken graph
+    assert abs(q["rmse_m"]["int8"] - q["rmse_m"]["fp32"]) < 0.5
+    assert set(q["latency_ms"]) == {"batch_1", "batch_256"}
+    proto = onnx.load(str(out))
+    assert "DynamicQuantizeLinear" in {n.op_type for n in proto.graph.node}
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert meta["hltp.quantization"].startswith("int8") and meta["hltp.graph"] == "tracks"
+    assert all(v.doc_string for v in [*proto.graph.input, *proto.graph.output])
