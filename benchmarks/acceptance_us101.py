@@ -57,7 +57,8 @@ def prepare(out: Path) -> Path:
     data = out / "data"
     code = hltp_main(["prepare", "--format", "csv", "--input", str(EXCERPT), "--columns", COLUMNS,
                       "--units", "m", "--time-unit", "ms", "--lane-width", str(LANE_WIDTH_M),
-                      "--splits", "70,10,20", "--out", str(data)])
+                      "--splits", "70,10,20", "--split-rule", "max-id",  # the table's split
+                      "--out", str(data)])
     if code != 0:
         raise SystemExit(code)
     return data

@@ -29,11 +29,14 @@ class LoadedRun:
 
 def load_run(run: str | Path) -> LoadedRun:
     """Load ``RUN/checkpoint.pt``; problems with the file are :class:`hltp.errors.UserError`."""
+    from hltp.checkpoint import checkpoint_path
+    from hltp.run_config import stored_path
     from hltp.runs import load_run_model
 
     model, ckpt, _ = load_run_model(run)
     data = (ckpt.get("config") or {}).get("data") or {}
-    data_dir = Path(data["dir"]) if data.get("dir") else None
+    stored = stored_path(data.get("dir"), checkpoint_path(run).parent)  # relative to the run folder
+    data_dir = Path(stored) if stored else None
     if data_dir is not None and not data_dir.is_dir():
         data_dir = None
     return LoadedRun(path=Path(run), kind=ckpt["kind"], model=model.eval(), data_dir=data_dir)

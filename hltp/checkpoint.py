@@ -1,7 +1,8 @@
 """Run folders and checkpoints: written atomically, validated on load.
 
 A run folder (``hltp train --out RUN``) holds ``config.json`` (the resolved
-run configuration), ``metrics.csv`` (one row per epoch) and ``checkpoint.pt``,
+run configuration; its paths relative to the run folder), ``config.toml`` (its
+``[train]``, ``[model]`` and ``[objective]`` tables, which ``--config`` accepts), ``metrics.csv`` (one row per epoch) and ``checkpoint.pt``,
 the latest state, rewritten atomically at the end of every epoch (and every
 ``train.checkpoint_every_steps`` steps). A checkpoint is a dict with
 ``format``, ``kind`` (teacher, student, cslstm), ``config`` (the run config),
@@ -36,6 +37,7 @@ FORMAT = "hltp-run/2"
 OLD_FORMATS = ("hltp-run/1",)  # pickled numpy objects: convert with --trust-checkpoint
 CHECKPOINT_NAME = "checkpoint.pt"
 CONFIG_NAME = "config.json"
+CONFIG_TOML_NAME = "config.toml"  # the same config as --config reads it
 METRICS_NAME = "metrics.csv"
 
 

@@ -22,6 +22,8 @@ True
 """
 
 import dataclasses
+import json
+import math
 import tomllib
 import types
 import typing
@@ -132,6 +134,50 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise UserError(f"{path}: config file not found") from None
     except tomllib.TOMLDecodeError as e:
         raise UserError(f"{path}: not valid TOML ({e})") from None
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return ("inf" if value > 0 else "-inf") if math.isinf(value) else "nan" if math.isnan(value) else repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if value is None:
+        return '"none"'  # TOML has no null; the config loader reads "none" back as None
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} {value!r} as TOML")
+
+
+def to_toml(tables: Mapping[str, Mapping[str, Any]], prefix: str = "") -> str:
+    """TOML text of nested tables (what :func:`read_toml` reads back).
+
+    >>> text = to_toml({"train": {"lr": 1e-05, "steps": [1, 2]}, "model": {"dec": {"hidden": 8}}})
+    >>> print(text)
+    [train]
+    lr = 1e-05
+    steps = [1, 2]
+    <BLANKLINE>
+    [model]
+    <BLANKLINE>
+    [model.dec]
+    hidden = 8
+    <BLANKLINE>
+    >>> tomllib.loads(text)["model"]["dec"]["hidden"]
+    8
+    """
+    out = []
+    for name, table in tables.items():
+        out.append(f"[{prefix}{name}]")
+        out += [f"{k} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, Mapping)]
+        out.append("")
+        subs = {k: v for k, v in table.items() if isinstance(v, Mapping)}
+        if subs:
+            out.append(to_toml(subs, prefix=f"{prefix}{name}."))
+    return "\n".join(out)
 
 
 def load_toml(path: str | Path, base: T) -> T:

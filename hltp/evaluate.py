@@ -103,10 +103,21 @@ def build_report(metrics: TrajectoryMetrics, *, model: str, data_hash: str, spli
         "scored_mode": SCORED_MULTIMODAL if multimodal else SCORED_UNIMODAL,
         "missing_s": missing_s,
         "half_history": half_history,
+        "history": history_label(missing_s, half_history),
     })
     if not multimodal:
         report["nll"] = None  # a fixed-sigma baseline has no meaningful likelihood
     return report
+
+
+def history_label(missing_s: float | None, half_history: bool) -> str:
+    """How the history was fed, for tables: ``full``, ``1.2 s missing``, ``last 1.5 s``, or both.
+
+    >>> history_label(None, False), history_label(1.2, False), history_label(0.4, True)
+    ('full', '1.2 s missing', '0.4 s missing, last 1.5 s')
+    """
+    parts = ([f"{missing_s:g} s missing"] if missing_s else []) + (["last 1.5 s"] if half_history else [])
+    return ", ".join(parts) or "full"
 
 
 def _fmt(value, digits: int = 3) -> str:
@@ -116,10 +127,11 @@ def _fmt(value, digits: int = 3) -> str:
 def format_table(reports: list[dict]) -> str:
     """A fixed-width table: one row per report, RMSE (m) at each horizon and the rest."""
     horizons = reports[0]["horizons_s"] if reports else []
-    head = ["model"] + [f"{h}s" for h in horizons] + ["avg", "minADE", "minFDE", "NLL", "man.acc", "samples"]
+    head = ["model", "history"] + [f"{h}s" for h in horizons] + ["avg", "minADE", "minFDE", "NLL", "man.acc", "samples"]
     rows = []
     for r in reports:
-        rows.append([r["model"]] + [_fmt(v) for v in r["rmse_m"]] + [
+        history = r.get("history") or history_label(r.get("missing_s"), bool(r.get("half_history")))
+        rows.append([r["model"], history] + [_fmt(v) for v in r["rmse_m"]] + [
             _fmt(r["rmse_avg_m"]), _fmt(r.get("min_ade_m")), _fmt(r.get("min_fde_m")),
             _fmt(r.get("nll")), _fmt(r.get("maneuver_acc")), str(r["samples"])])
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]

@@ -14,15 +14,38 @@ inside every checkpoint.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hltp.config import apply_overrides, from_dict, merge, read_toml, to_dict
+from hltp.config import apply_overrides, from_dict, merge, read_toml, to_dict, to_toml
 from hltp.errors import UserError
 
 
 SECTIONS = ("train", "model", "objective")
+
+
+def run_relative(path: str | Path, run_dir: str | Path) -> str:
+    """``path`` as the run config stores it: relative to the run folder where possible,
+    so a run folder moved together with its data still finds it.
+
+    >>> run_relative("/work/data/us101", "/work/runs/student")
+    '../../data/us101'
+    """
+    target, base = Path(path).resolve(), Path(run_dir).resolve()
+    try:
+        return os.path.relpath(target, base)
+    except ValueError:  # another drive (Windows): no relative path exists
+        return str(target)
+
+
+def stored_path(stored: str | None, run_dir: str | Path) -> str | None:
+    """A path of the run config (:func:`run_relative`, or absolute as older runs wrote
+    it) as a usable path."""
+    if stored is None:
+        return None
+    return os.path.normpath(Path(run_dir) / stored)
 
 
 @dataclass
@@ -100,6 +123,14 @@ class RunConfig:
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "train": to_dict(self.train), "model": self.model,
                 "objective": self.objective, "data": self.data, "teacher": self.teacher}
+
+    def to_toml(self) -> str:
+        """The ``[train]``, ``[model]`` and ``[objective]`` tables as ``--config`` reads them
+        (``RUN/config.toml``); kind, data and teacher, which are flags, as comments."""
+        notes = [f"# hltp train {self.kind}: the resolved config of this run; pass it as --config",
+                 f"# data: {self.data or '-'}", f"# teacher: {self.teacher or '-'}", ""]
+        return "\n".join(notes) + to_toml({"train": to_dict(self.train), "model": self.model,
+                                            "objective": self.objective})
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> "RunConfig":

@@ -20,7 +20,8 @@ from hltp import checkpoint as ck
 from hltp.config import from_dict, to_dict
 from hltp.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
-from hltp.run_config import RunConfig, check_data_fits, resolve_section, resolve_train_config
+from hltp.run_config import (RunConfig, check_data_fits, resolve_section, resolve_train_config, run_relative,
+                              stored_path)
 from hltp.teacher_cache import taught_split, teacher_hash
 from hltp.threads import apply_threads
 from hltp.train import split_indices
@@ -157,7 +158,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         cfg.train.threads = req.threads or 0  # this machine's, not the saved run's
         model_cfg = from_dict(type(registry.default_config(req.kind)), cfg.model)
         objective_cfg = from_dict(type(registry.default_objective_config(req.kind)), cfg.objective)
-        teacher_run = cfg.teacher.get("run")
+        teacher_run = stored_path(cfg.teacher.get("run"), out)
         alone = bool(cfg.teacher.get("alone", False))
     else:
         flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device,
@@ -169,7 +170,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
                                         req.config_file, req.overrides)
         teacher_run, alone = req.teacher, req.alone
         if teacher_run:
-            teacher_entry = {"run": str(Path(teacher_run).resolve())}
+            teacher_entry = {"run": run_relative(teacher_run, out)}
         else:
             teacher_entry = {"alone": True} if alone else {}
         cfg = RunConfig(kind=req.kind, train=train_cfg, model=to_dict(model_cfg),
@@ -181,7 +182,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     if req.resume and cfg.data.get("hash") not in (None, manifest["hash"]):
         raise UserError(f"{req.data}: dataset hash {manifest['hash']} differs from the one this run "
                         f"was trained on ({cfg.data['hash']})")
-    cfg.data = {"dir": str(Path(req.data).resolve()), "hash": manifest["hash"],
+    cfg.data = {"dir": run_relative(req.data, out), "hash": manifest["hash"],
                 "hist_len": manifest.get("hist_len"), "fut_len": manifest.get("fut_len")}
 
     train_set, val_set = data.split("train"), data.split("val")

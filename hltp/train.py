@@ -168,6 +168,7 @@ class Trainer:
     def write_config(self) -> None:
         if self.env.is_main:
             atomic_write_json(self.run_dir / ck.CONFIG_NAME, self.cfg.to_dict())
+            atomic_write_text(self.run_dir / ck.CONFIG_TOML_NAME, self.cfg.to_toml())  # for --config
 
     # -- loops ---------------------------------------------------------------------------
     def _train_epoch(self) -> dict[str, float]:

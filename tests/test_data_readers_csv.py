@@ -190,3 +190,20 @@ def test_real_us101_excerpt_periods_from_frame_ids(shared_data):
     assert len(t) == 146552 and len(t.recordings) == 3
     v = np.flatnonzero(t.vehicle == 1002)[0]
     assert t.frame[v] == 2463 and t.recordings[t.recording[v]] == "vehicles@1118846979s"
+
+
+def test_milliseconds_read_as_seconds_get_the_time_unit_hint(tmp_path):
+    df = _write(tmp_path / "a.csv")
+    df["t"] = (df["t"] * 1000).round()  # a time column in ms, read without --time-unit ms
+    df.to_csv(tmp_path / "a.csv", index=False)
+    with pytest.raises(UserError, match=r"median 100 s apart.*pass --time-unit ms"):
+        read_inputs("csv", [tmp_path / "a.csv"], ReadOptions(columns="id=car,time=t,x=lat,y=lon"))
+
+
+def test_a_constant_coordinate_column_is_warned_about(tmp_path):
+    df = _write(tmp_path / "a.csv")
+    df["lat"] = 0.0  # as Local_X in the I-80 .mat
+    df.to_csv(tmp_path / "a.csv", index=False)
+    notes = read_inputs("csv", [tmp_path / "a.csv"], ReadOptions(columns="id=car,time=t,x=lat,y=lon")).report.notes
+    (warning,) = [n for n in notes if n.startswith("warning: ")]
+    assert "x (lateral" in warning and "is 0 m on every row" in warning

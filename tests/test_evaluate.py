@@ -90,3 +90,15 @@ def test_missing_history_feeds_interpolated_points_to_the_model():
     pred = h[:, -1, None] + np.arange(1, 26)[None, :, None] * step[:, None]
     expected = np.sqrt(((pred - f) ** 2).sum(-1).mean(0))[[4, 9, 14, 19, 24]]
     np.testing.assert_allclose(out["rmse_m"], expected, rtol=1e-5)
+
+
+def test_table_and_json_show_how_the_history_was_fed():
+    data = MemorySampleSet(random_batch(6, seed=6))
+    metrics = evaluate(ConstantVelocity(), data)
+    reports = [build_report(metrics, model="cv", data_hash="abc", split="test", params=0, multimodal=False,
+                            missing_s=m, half_history=h) for m, h in ((None, False), (1.2, False), (None, True))]
+    assert [r["history"] for r in reports] == ["full", "1.2 s missing", "last 1.5 s"]
+    assert reports[1]["missing_s"] == 1.2 and reports[2]["half_history"] is True
+    rows = format_table(reports).splitlines()
+    assert rows[1].split()[:2] == ["model", "history"]
+    assert "1.2 s missing" in rows[3] and "last 1.5 s" in rows[4] and rows[2].split()[1] == "full"

@@ -17,7 +17,7 @@ from hltp.threads import apply_threads_argument
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
 COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "params", "bench",
-                             "energy", "predict", "checkpoint")
+                             "energy", "predict", "config", "checkpoint")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import typing
 
 from hltp.errors import UserError
@@ -52,8 +53,11 @@ def register(subparsers) -> None:
     p.add_argument("--config", metavar="FILE.toml",
                    help="TOML with [read], [samples], [maneuvers], [splits], [pooling] tables")
     p.add_argument("--splits", metavar="TRAIN,VAL,TEST",
-                   help="percent of vehicles per split, by vehicle id (default 70,10,20; "
-                        "0,0,100 for a test-only set)")
+                   help="percent of each recording's vehicles per split, in order of vehicle id "
+                        "(default 70,10,20; 0,0,100 for a test-only set)")
+    p.add_argument("--split-rule", choices=["share", "max-id"],
+                   help="with --split-order id: cut by share of the vehicles (default) or by "
+                        "CS-LSTM's rule, percent of the recording's highest vehicle id")
     p.add_argument("--split-order", choices=["id", "random", "name"],
                    help="cut by vehicle id (CS-LSTM, default), a seeded shuffle, or take the split "
                         "from the file/recording name (TrainSet/ValSet/TestSet.mat read together)")
@@ -95,6 +99,8 @@ def build_config(args: argparse.Namespace):
         flags["splits"]["percent"] = parse_splits(args.splits)
     if args.split_order is not None:
         flags["splits"]["order"] = args.split_order
+    if args.split_rule is not None:
+        flags["splits"]["rule"] = args.split_rule
     if args.seed is not None:
         flags["splits"]["seed"] = args.seed
     if args.three_class_lon is not None:
@@ -125,7 +131,10 @@ def _print_summary(manifest: dict, hit: bool) -> None:
         for reason, n in sorted(reasons.items(), key=lambda kv: -kv[1]):
             print(f"  {n:>10,}  {reason}")
         for note in report.get("notes", []):
-            print(f"note: {note}")
+            if note.startswith("warning: "):
+                print(f"hltp: {note}", file=sys.stderr)
+            else:
+                print(f"note: {note}")
         times = manifest.get("timings_s", {})
         print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in times.items()))
     print(f"rows kept: {manifest['rows']:,} in {len(manifest['recordings'])} recording(s)")

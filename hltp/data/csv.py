@@ -160,10 +160,16 @@ def _check_id_reuse(cols: dict, rec: np.ndarray, files: list[str], max_gap_s: fl
     gap = same & (np.diff(cols["t_s"][order]) > max_gap_s)
     if gap.any():
         j = order[np.flatnonzero(gap)[0] + 1]
+        step = float(np.median(np.diff(cols["t_s"][order])[same]))
+        if step > max_gap_s:  # every step is a "gap": the times are not seconds
+            cause = (f"its rows are a median {step:g} s apart, so the time column is not in seconds: "
+                     "pass --time-unit ms (or the right unit)")
+        else:
+            cause = ("ids restart per recording; map frame= too (period = time - frame * 0.1 s) or "
+                     "split the files; or, if the time column is not in seconds, pass --time-unit ms")
         raise UserError(
             f"{files[cols['file'][j]]}: line {cols['line'][j]}: vehicle {cols['vehicle'][j]:.0f} "
-            f"reappears after more than {max_gap_s:g} s: ids restart per recording; "
-            f"map frame= too (period = time - frame * 0.1 s) or split the files"
+            f"reappears after more than {max_gap_s:g} s: {cause}"
         )
 
 

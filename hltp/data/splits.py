@@ -1,10 +1,15 @@
 """Train / validation / test splits by vehicle, within each recording.
 
-CS-LSTM (``preprocess_data.m``) splits each recording by vehicle id: with
-``m`` the largest Vehicle_ID of the recording, vehicles with id
-``<= round(0.7 m)`` train, ids ``<= round(0.8 m)`` validate, the rest test.
-Vehicle ids grow with entry time in NGSIM, so this is also a split in time and
-no vehicle is ever in two splits. ``percent`` generalises the 70/10/20;
+By default (``rule="share"``) each recording's vehicles, in order of id, are
+cut by share: the first 70 % of them train, the next 10 % validate, the rest
+test. Vehicle ids grow with entry time in NGSIM, so this is also a split in
+time and no vehicle is ever in two splits.
+
+CS-LSTM (``preprocess_data.m``) instead cuts by the largest id (``rule="max-id"``,
+``--split-rule max-id``): with ``m`` the largest Vehicle_ID of the recording,
+vehicles with id ``<= round(0.7 m)`` train, ids ``<= round(0.8 m)`` validate,
+the rest test. Where ids are not dense (the I-80 ``.mat`` or an excerpt of a few
+vehicles) that is far from 70/10/20 of the vehicles. ``percent`` generalises the 70/10/20;
 ``0,0,100`` makes a test-only set (e.g. a separate recording). MATLAB's
 ``round`` rounds halves away from zero (ids are >= 0, so ``floor(v + 0.5)``).
 
@@ -25,6 +30,11 @@ empty: no test vehicle's trajectory is ever seen in training, even as context.
 [0, 0, 0, 0, 0, 0, 0, 1, 2, 2]
 >>> assign_splits(rec, veh, SplitConfig(percent=(0, 0, 100))).tolist()
 [2, 2, 2, 2, 2, 2, 2, 2, 2, 2]
+>>> sparse = np.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 100])          # one late, high id
+>>> assign_splits(rec, sparse, SplitConfig()).tolist()           # 7 / 1 / 2 vehicles
+[0, 0, 0, 0, 0, 0, 0, 1, 2, 2]
+>>> assign_splits(rec, sparse, SplitConfig(rule="max-id")).tolist()   # ids <= 70 train
+[0, 0, 0, 0, 0, 0, 0, 0, 0, 2]
 """
 
 from __future__ import annotations
@@ -42,7 +52,8 @@ SPLIT_NAMES = ("train", "val", "test")
 @dataclass
 class SplitConfig:
     percent: tuple[int, int, int] = (70, 10, 20)   # train, val, test
-    order: Literal["id", "random", "name"] = "id"  # CS-LSTM: by vehicle id
+    order: Literal["id", "random", "name"] = "id"  # in order of vehicle id
+    rule: Literal["share", "max-id"] = "share"     # order "id": cut by vehicle share, or CS-LSTM's max id
     seed: int = 0                                  # for order="random"
     neighbours_same_split: bool = True             # CS-LSTM: per-split tracks
 
@@ -91,14 +102,16 @@ def assign_splits(recording: np.ndarray, vehicle: np.ndarray, cfg: SplitConfig,
             out[sel] = split_of_name(names[int(rec)])
             continue
         ids, inverse = np.unique(vehicle[sel], return_inverse=True)
-        if cfg.order == "id":
+        if cfg.order == "id" and cfg.rule == "max-id":
             m = int(ids.max())
             key = ids
             cut1 = _round_half_up(p_train / 100 * m) if p_train else -np.inf
             cut2 = _round_half_up((p_train + p_val) / 100 * m) if p_train + p_val else -np.inf
         else:
-            key = np.empty(len(ids), np.int64)
-            key[np.random.default_rng([cfg.seed, int(rec)]).permutation(len(ids))] = np.arange(len(ids))
+            key = np.arange(len(ids))  # vehicles by id; shuffled for order="random"
+            if cfg.order == "random":
+                key = np.empty(len(ids), np.int64)
+                key[np.random.default_rng([cfg.seed, int(rec)]).permutation(len(ids))] = np.arange(len(ids))
             cut1 = _round_half_up(p_train / 100 * len(ids)) - 1
             cut2 = _round_half_up((p_train + p_val) / 100 * len(ids)) - 1
         if not p_test:

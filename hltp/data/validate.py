@@ -151,6 +151,18 @@ def _reject_jumps(cols: dict, files: list[str], report: ReadReport, max_speed: f
     return cols
 
 
+def _warn_constant_coordinates(cols: dict, files: list[str], report: ReadReport) -> None:
+    """A warning note for a position column with one value on every row (a wrong mapping,
+    or a source that left it empty: Local_X is 0 throughout the I-80 .mat of Coifman & Li)."""
+    for name, what in (("x", "x (lateral, e.g. NGSIM Local_X)"), ("y", "y (longitudinal, e.g. NGSIM Local_Y)")):
+        values = cols[name]
+        if len(values) > 1 and float(np.min(values)) == float(np.max(values)):
+            where = files[0] if len(files) == 1 else f"{len(files)} files"
+            report.notes.append(f"warning: {where}: {what} is {float(values[0]):g} m on every row; "
+                                "lateral offsets, headings and grids built from it are meaningless "
+                                "(check the column mapping or the source)")
+
+
 def speed_from_positions(cols: dict[str, np.ndarray]) -> np.ndarray:
     """Speed (m/s) per row from consecutive positions of the same vehicle, rows sorted.
 
@@ -227,4 +239,5 @@ def finish_tracks(
     if max_lane is not None:
         lane = cols["lane"]
         cols["lane"] = np.where(lane > max_lane, max_lane, lane)
+    _warn_constant_coordinates(cols, files, report)
     return Tracks(**{k: cols[k] for k in TRACK_DTYPES}, recordings=list(recordings))

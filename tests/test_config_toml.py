@@ -1,0 +1,73 @@
+"""Configs as TOML: 'hltp config show', RUN/config.toml accepted by --config, paths
+stored relative to the run folder."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tomllib
+
+import torch
+
+import tiny_registry
+from hltp import cli
+from hltp.checkpoint import save_checkpoint
+from hltp.config import to_dict
+from hltp.models.registry import build_model, default_config
+from hltp.runs import TrainRequest, train
+from hltp_export.runs import load_run
+
+
+def test_config_show_prints_toml_that_config_reads_back(tmp_path, capsys):
+    assert cli.main(["config", "show", "student", "--set", "model.hidden=32",
+                     "--set", "train.lr=3e-4", "--set", "objective.kdm.learned=false"]) == 0
+    text = capsys.readouterr().out
+    tables = tomllib.loads(text)
+    assert tables["model"]["hidden"] == 32 and tables["train"]["lr"] == 3e-4
+    assert tables["objective"]["kdm"]["learned"] is False
+    assert tables["model"]["decoder"]["hidden"] == 80  # nested tables kept
+    (tmp_path / "c.toml").write_text(text)
+    assert cli.main(["config", "show", "student", "--config", str(tmp_path / "c.toml")]) == 0
+    assert capsys.readouterr().out == text
+
+
+def test_teacher_defaults_with_an_unset_value_round_trip(tmp_path, capsys):
+    assert cli.main(["config", "show", "teacher"]) == 0
+    text = capsys.readouterr().out
+    assert 'hist_steps = "none"' in text  # TOML has no null
+    (tmp_path / "t.toml").write_text(text)
+    assert cli.main(["config", "show", "teacher", "--config", str(tmp_path / "t.toml")]) == 0
+    assert capsys.readouterr().out == text
+
+
+def _run(out, **kw):
+    req = dict(kind="teacher", data=str(out.parent / "memory"), out=str(out), epochs=1, batch_size=16, seed=5)
+    req.update(kw)
+    train(TrainRequest(**req), registry=tiny_registry, data=tiny_registry.MemoryData())
+    return json.loads((out / "config.json").read_text())
+
+
+def test_a_run_writes_config_toml_that_config_accepts(tmp_path):
+    first = _run(tmp_path / "a", overrides=["train.lr=0.005", "model.hidden=8", "train.progress=false",
+                                            "objective.distill_weight=0.5"])
+    toml_text = (tmp_path / "a" / "config.toml").read_text()
+    assert tomllib.loads(toml_text)["model"]["hidden"] == 8
+    second = _run(tmp_path / "b", config_file=str(tmp_path / "a" / "config.toml"))
+    for section in ("train", "model", "objective"):
+        assert second[section] == first[section], section
+    assert first["data"]["dir"] == "../memory"  # relative to the run folder
+
+
+def test_a_run_folder_moved_with_its_data_still_finds_it(tmp_path):
+    root = tmp_path / "project"
+    (root / "data").mkdir(parents=True)
+    (root / "runs" / "s").mkdir(parents=True)
+    cfg = default_config("cslstm")
+    save_checkpoint(root / "runs" / "s" / "checkpoint.pt", {
+        "kind": "cslstm", "config": {"model": to_dict(cfg), "data": {"dir": "../../data"}},
+        "model": build_model("cslstm", cfg).state_dict()})
+    moved = tmp_path / "elsewhere"
+    shutil.move(str(root), str(moved))
+    loaded = load_run(moved / "runs" / "s")
+    assert loaded.data_dir is not None and loaded.data_dir.resolve() == (moved / "data").resolve()
+    torch.testing.assert_close(next(loaded.model.parameters()).abs().sum() > 0, torch.tensor(True))
