@@ -231,13 +231,20 @@ def test_splits_by_vehicle_are_disjoint_and_follow_ids():
             sel = rec == r
             pairs = set(zip(veh[sel].tolist(), split[sel].tolist()))
             assert len(pairs) == len(set(veh[sel].tolist()))       # one split per vehicle
-    split = assign_splits(rec, veh, SplitConfig())
+    split = assign_splits(rec, veh, SplitConfig(rule="max-id"))  # CS-LSTM: percent of the highest id
     for r in range(3):
         m = int(veh[rec == r].max())
         cut1, cut2 = np.floor(0.7 * m + 0.5), np.floor(0.8 * m + 0.5)
         sel = rec == r
         want = np.where(veh[sel] <= cut1, 0, np.where(veh[sel] <= cut2, 1, 2))
         np.testing.assert_array_equal(split[sel], want)
+    split = assign_splits(rec, veh, SplitConfig())  # default: share of the vehicles, in id order
+    for r in range(3):
+        sel = rec == r
+        ids = np.unique(veh[sel])
+        rank = np.searchsorted(ids, veh[sel])
+        n1, n2 = np.floor(0.7 * len(ids) + 0.5), np.floor(0.8 * len(ids) + 0.5)
+        np.testing.assert_array_equal(split[sel], np.where(rank < n1, 0, np.where(rank < n2, 1, 2)))
     assert (assign_splits(rec, veh, SplitConfig(percent=(0, 0, 100))) == 2).all()
     assert (assign_splits(rec, veh, SplitConfig(percent=(100, 0, 0))) == 0).all()
     a = assign_splits(rec, veh, SplitConfig(order="random", seed=4))
