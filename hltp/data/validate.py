@@ -159,7 +159,7 @@ def _warn_constant_coordinates(cols: dict, files: list[str], report: ReadReport)
         if len(values) > 1 and float(np.min(values)) == float(np.max(values)):
             where = files[0] if len(files) == 1 else f"{len(files)} files"
             report.notes.append(f"warning: {where}: {what} is {float(values[0]):g} m on every row; "
-                                "lateral offsets, headings and grids built from it are meaningless "
+                                "lateral offsets and headings built from it are meaningless "
                                 "(check the column mapping or the source)")
 
 
