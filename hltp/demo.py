@@ -1,14 +1,20 @@
-"""The end-to-end demo: simulate -> prepare -> teacher -> student (KDM) -> evaluate -> plots.
+"""The end-to-end demo: the whole product on simulated traffic in a few minutes on a CPU.
 
-Everything is written under one folder::
+simulate -> prepare -> train teacher, KDM student, CS-LSTM (and the efficient student
+where this version has one) -> evaluate against constant velocity -> export the student
+to ONNX (sequence and streaming graphs, verified with onnxruntime) -> energy and latency
+of every model -> plots -> REPORT.md. Everything is written under one folder::
 
-    DIR/demo.json             the demo's options (a rerun must use the same ones)
-    DIR/sim/                  simulated NGSIM raw recording
-    DIR/data/                 prepared samples (a rerun is a cache hit)
-    DIR/teacher/ DIR/student/ training runs (a rerun resumes or finds them finished)
-    DIR/eval_<model>.json     test-split reports of teacher, student and constant velocity
-    DIR/training_curves.png   loss and validation RMSE per epoch
-    DIR/predictions.png       a few test samples: history, truth, predictions, heat map
+    DIR/demo.json                     the demo's options (a rerun must use the same ones)
+    DIR/sim/  DIR/data/               simulated NGSIM raw recording; prepared samples (cache hit on rerun)
+    DIR/teacher/ DIR/student/ DIR/cslstm/   training runs (a rerun finds them done, or resumes them)
+    DIR/eval_<model>.json             test-split reports, constant velocity included
+    DIR/student.onnx, student_step.onnx, export_*.json   the exported student and its parity checks
+    DIR/energy_<model>.json, bench_<model>.json           operation counts, energy, latency
+    DIR/modes.png, heatmap_*.png, rmse_horizon.png, training_curves.png, kdm_curves.png (+ .svg)
+    DIR/REPORT.md                     one table of every model, then links to every file
+
+Every step is skipped on a rerun when its inputs are unchanged, and says "done".
 
 The demo must finish in minutes on two CPU cores, so it trains small versions
 of the models (:data:`DEMO_MODEL_OVERRIDES`) on a seeded subset of the training
@@ -20,15 +26,22 @@ full-size models.
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
-import torch
-
+from hltp import checkpoint as ck
+from hltp.data.prepare import PrepareConfig, prepare
+from hltp.demo_steps import export_student, measure_models, write_report
 from hltp.errors import UserError
+from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
+from hltp.experiments.budget import MeasureConfig
+from hltp.experiments.efficiency import unavailable
+from hltp.experiments.measure import checkpoint_stamp
 from hltp.io import atomic_write_json
+from hltp.plot_runs import PlotConfig, plot_runs
+from hltp.runs import TrainRequest, train
 
 # Small model sizes for a CPU demo; the defaults are the paper's (teacher 453 K, student 127 K).
 DEMO_MODEL_OVERRIDES = {
@@ -37,7 +50,12 @@ DEMO_MODEL_OVERRIDES = {
                 "itransformer.heads=2", "itransformer.ff=32", "itransformer.layers=1",
                 "decoder.hidden=32"],
     "student": ["hidden=32", "encoding=16", "decoder.hidden=32"],
+    "cslstm": [],  # the published size (195 K): it trains fast enough
 }
+# The efficient student (issue 10's decoder and readout switches): trained when this version has them.
+EFFICIENT_STUDENT = ("decoder.kind=spiking", "readout=spikes")
+DEMO_MEASURE = MeasureConfig(energy_samples=64, backends=("eager", "onnxruntime"), warmup=3, repeats=20,
+                             throughput_repeats=2)
 
 
 @dataclass
@@ -51,6 +69,7 @@ class DemoConfig:
     max_train_samples: int = 8000
     max_val_samples: int = 500
     max_eval_samples: int = 2000
+    cslstm_epochs: int = 6  # CS-LSTM's first half is MSE pre-training, as its authors' 5 of 8
     progress: bool = True
 
 
@@ -66,51 +85,45 @@ def _simulate(cfg: DemoConfig, sim_dir: Path, log: Callable[[str], None]) -> Non
     log(f"simulation: {summary['vehicles']:,} vehicles, {summary['rows']:,} rows -> {path}")
 
 
-def _train(kind: str, cfg: DemoConfig, data: Path, run: Path, teacher: Path | None,
-           log: Callable[[str], None]) -> None:
-    from hltp.runs import TrainRequest, train
-
-    overrides = [f"model.{o}" for o in DEMO_MODEL_OVERRIDES[kind]] + [
+def _train(name: str, kind: str, cfg: DemoConfig, data: Path, run: Path, teacher: Path | None,
+           extra: tuple[str, ...], log: Callable[[str], None]) -> None:
+    epochs = cfg.cslstm_epochs if kind == "cslstm" else cfg.epochs
+    overrides = [f"model.{o}" for o in (*DEMO_MODEL_OVERRIDES[kind], *extra)] + [
         f"train.max_train_samples={cfg.max_train_samples}",
         f"train.max_val_samples={cfg.max_val_samples}", f"train.progress={cfg.progress}",
         f"train.lr={cfg.lr}"]
-    resume = (run / "checkpoint.pt").exists()
-    log(f"{kind}: {'resuming' if resume else 'training'} {run} ({cfg.epochs} epochs on "
-        f"{cfg.max_train_samples or 'all'} training samples)")
-    train(TrainRequest(kind=kind, data=str(data), out=str(run), teacher=str(teacher) if teacher else None,
-                       overrides=overrides, epochs=cfg.epochs, batch_size=cfg.batch_size, seed=cfg.seed,
-                       resume=resume))
+    if kind == "cslstm":
+        overrides.append(f"objective.loss.pretrain_epochs={epochs // 2}")
+    status = "training"
+    if (run / ck.CHECKPOINT_NAME).exists():
+        status = "done, reusing" if ck.load_checkpoint(run).get("finished") else "resuming"
+    log(f"{name}: {status} {run} ({epochs} epochs on {cfg.max_train_samples or 'all'} training samples)")
+    if status != "done, reusing":
+        train(TrainRequest(kind=kind, data=str(data), out=str(run), teacher=str(teacher) if teacher else None,
+                           overrides=overrides, epochs=epochs, batch_size=cfg.batch_size, seed=cfg.seed,
+                           resume=status == "resuming"))
 
 
-def _prediction_figure(out: Path, data: Path, runs: dict[str, Path]) -> Path:
-    from hltp.data.dataset import open_prepared
-    from hltp.models.constant_velocity import ConstantVelocity
-    from hltp.plots import plot_predictions
-    from hltp.runs import load_run_model
+def _evaluate(out: Path, name: str, run: Path | None, data: Path, ecfg: EvalConfig,
+              log: Callable[[str], None]) -> dict:
+    """The test report of ``run`` (constant velocity for ``None``), reused while its checkpoint is unchanged."""
+    path = out / f"eval_{name}.json"
+    stamp = checkpoint_stamp(run) if run else {"baseline": "cv"}
+    if path.exists():
+        report = json.loads(path.read_text())
+        if report.get("stamp") == stamp:
+            log(f"evaluation {name}: done, reusing {path}")
+            return report
+    report = evaluate_run(run, data, ecfg) if run else evaluate_baseline("cv", data, ecfg)
+    report.update(model=name, stamp=stamp)
+    atomic_write_json(path, report)
+    log(f"evaluation {name}: {report['rmse_avg_m']:.3f} m average RMSE on {report['samples']:,} test samples")
+    return report
 
-    test = open_prepared(data).split("test")
-    batch = test.batch(np.linspace(0, len(test) - 1, 4).astype(np.int64))
-    preds = {}
-    with torch.no_grad():
-        for name, run in runs.items():
-            model, _, _ = load_run_model(run)
-            preds[name] = model(batch)
-        preds["cv"] = ConstantVelocity(fut_len=batch.fut_len)(batch)
-    return plot_predictions(preds, batch.hist, batch.fut, out / "predictions.png")
 
-
-def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = print) -> list[dict]:
-    """Run (or finish) the demo in ``out_dir``; returns the evaluation reports."""
-    from hltp.data.prepare import PrepareConfig, prepare
-    from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
-    from hltp.plots import plot_training_curves
-
-    out = Path(out_dir)
-    settings = {k: v for k, v in asdict(cfg).items() if k != "progress"}
+def _check_folder(out: Path, settings: dict) -> None:
     marker = out / "demo.json"
     if marker.exists():
-        import json
-
         try:
             previous = json.loads(marker.read_text())
         except ValueError:
@@ -122,21 +135,47 @@ def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = 
         raise UserError(f"{out}: exists and is not a demo folder; choose another --out")
     atomic_write_json(marker, settings)
 
+
+def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = print) -> list[dict]:
+    """Run (or finish) the demo in ``out_dir``; returns the evaluation reports (constant velocity last)."""
+    out = Path(out_dir)
+    _check_folder(out, {k: v for k, v in asdict(cfg).items() if k != "progress"})
     _simulate(cfg, out / "sim", log)
-    result = prepare("ngsim", [str(out / "sim")], out / "data", PrepareConfig(), progress=cfg.progress,
+    data = out / "data"
+    result = prepare("ngsim", [str(out / "sim")], data, PrepareConfig(), progress=cfg.progress,
                      log=lambda _msg: None)
     splits = {k: v["samples"] for k, v in result.manifest["splits"].items()}
-    log(f"prepared: {'cache hit' if result.cache_hit else 'written'} {out / 'data'} {splits}")
-    runs = {"teacher": out / "teacher", "student": out / "student"}
-    _train("teacher", cfg, out / "data", runs["teacher"], None, log)
-    _train("student", cfg, out / "data", runs["student"], runs["teacher"], log)
+    log(f"prepared: {'cache hit' if result.cache_hit else 'written'} {data} {splits}")
+
+    runs = {"teacher": out / "teacher", "student": out / "student", "cslstm": out / "cslstm"}
+    _train("teacher", "teacher", cfg, data, runs["teacher"], None, (), log)
+    _train("student", "student", cfg, data, runs["student"], runs["teacher"], (), log)
+    _train("cslstm", "cslstm", cfg, data, runs["cslstm"], None, (), log)
+    why = unavailable(tuple(f"model.{o}" for o in EFFICIENT_STUDENT))
+    if why is None:
+        runs["student_efficient"] = out / "student_efficient"
+        _train("student_efficient", "student", cfg, data, runs["student_efficient"], runs["teacher"],
+               EFFICIENT_STUDENT, log)
+    else:
+        log(f"efficient student ({', '.join(EFFICIENT_STUDENT)}): not available in this version ({why})")
 
     ecfg = EvalConfig(progress=cfg.progress, max_samples=cfg.max_eval_samples, seed=cfg.seed)
-    reports = [evaluate_run(runs["teacher"], out / "data", ecfg),
-               evaluate_run(runs["student"], out / "data", ecfg),
-               evaluate_baseline("cv", out / "data", ecfg)]
-    for r in reports:
-        atomic_write_json(out / f"eval_{r['model']}.json", r)
-    plot_training_curves({k: v / "metrics.csv" for k, v in runs.items()}, out / "training_curves.png")
-    _prediction_figure(out, out / "data", runs)
-    return reports
+    evals = {name: _evaluate(out, name, run, data, ecfg, log) for name, run in runs.items()}
+    evals["cv"] = _evaluate(out, "cv", None, data, ecfg, log)
+    exports = export_student(runs["student"], data, out, log)
+    measured = measure_models(runs, data, out, DEMO_MEASURE, log)
+    plots = plot_runs(list(runs.values()), data, out, PlotConfig(samples=3, seed=cfg.seed), reports=evals)
+    log(f"plots: {len(plots)} figures (PNG and SVG) in {out}")
+    files = [*(out / f"eval_{n}.json" for n in evals), *(Path(e["path"]) for e in exports.values()),
+             *(out / f"export_{n}.json" for n in exports),
+             *(out / f"{k}_{n}.json" for n in measured for k in ("energy", "bench")),
+             *(f for p in plots for f in (p, p.with_suffix(".svg"))),
+             *(run / n for run in runs.values() for n in (ck.CONFIG_NAME, ck.METRICS_NAME, ck.CHECKPOINT_NAME)),
+             data / "manifest.json"]
+    note = (f"Small demo models trained on {cfg.max_train_samples or 'all'} simulated training samples per epoch "
+            f"for {cfg.epochs} epochs (CS-LSTM, at its published size, {cfg.cslstm_epochs}); this shows the "
+            "whole path working, not the paper's accuracy. " + (
+                "" if why is None else f"The efficient student is not in this version ({why})."))
+    report = write_report(out, evals, measured, files, note)
+    log(f"report: {report}")
+    return list(evals.values())

@@ -54,7 +54,8 @@ def read_metrics_csv(path: str | Path) -> list[dict[str, float]]:
                 for row in csv.DictReader(f)]
 
 
-def plot_training_curves(runs: dict[str, str | Path], out: str | Path) -> Path:
+def plot_training_curves(runs: dict[str, str | Path], out: str | Path, *, title: str | None = None,
+                         also: tuple[str, ...] = ()) -> Path:
     """Train/val loss and validation RMSE (avg, 5 s) per epoch of each run's metrics.csv."""
     plt = _pyplot()
     fig, (ax_loss, ax_rmse) = plt.subplots(1, 2, figsize=(10, 4))
@@ -75,7 +76,9 @@ def plot_training_curves(runs: dict[str, str | Path], out: str | Path) -> Path:
         _integer_epochs(ax)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    return save_figure(fig, out)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return save_figure(fig, out, also=also)
 
 
 def mixture_density(pred: Prediction, i: int, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -220,4 +223,75 @@ def plot_cost_accuracy(points: dict[str, tuple[float, list[float], int]], out: s
     ax.set_title(title, fontsize=8)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
+    return save_figure(fig, out, also=("svg",))
+
+
+LANE_WIDTH_M = 3.66  # NGSIM's 12 ft lanes: the dashed lane markings drawn around the target's lane
+
+
+def _road(ax, nbr_hist: np.ndarray, nbr_mask: np.ndarray, y_range: tuple[float, float]) -> None:
+    """Lane markings (centred on the target's present position) and the neighbours' histories."""
+    for k in (-2.5, -1.5, -0.5, 0.5, 1.5, 2.5):
+        ax.axhline(k * LANE_WIDTH_M, color="0.55", lw=0.8, ls=(0, (6, 6)), zorder=0)
+    for g in np.flatnonzero(nbr_mask):
+        track = nbr_hist[g]  # (T_h, 2)
+        inside = (track[:, 1] >= y_range[0]) & (track[:, 1] <= y_range[1])
+        if inside.any():
+            ax.plot(track[inside, 1], track[inside, 0], "-", color="0.6", lw=1)
+            ax.plot(track[-1, 1], track[-1, 0], "s", color="0.45", ms=5)
+
+
+def plot_modes(predictions: dict[str, Prediction], batch, out: str | Path, *, title: str,
+               samples: list[int]) -> Path:
+    """One panel per sample over the road: history, truth, and every mode of every model,
+    its line's opacity and width its predicted probability (the most likely one labelled)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(samples), 1, figsize=(11, 2.4 * len(samples) + 0.6), squeeze=False)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, i in zip(axes[:, 0], samples):
+        h, f = batch.hist[i].cpu().numpy(), batch.fut[i].cpu().numpy()
+        y_range = (float(h[:, 1].min()) - 5, float(f[:, 1].max()) + 20)
+        _road(ax, batch.nbr_hist[i].cpu().numpy(), batch.nbr_mask[i].cpu().numpy(), y_range)
+        ax.plot(h[:, 1], h[:, 0], "k.-", lw=1.5, label="history")
+        ax.plot(f[:, 1], f[:, 0], "--", color="k", lw=1.5, label="ground truth")
+        for c, (name, pred) in zip(colors, predictions.items()):
+            traj = pred.traj[i].detach().cpu().numpy()  # (M, T_f, 5)
+            prob = pred.mode_prob[i].detach().cpu().numpy()  # (M,)
+            best = int(prob.argmax())
+            for m in np.argsort(prob):
+                p = float(prob[m])
+                ax.plot(traj[m, :, 1], traj[m, :, 0], "-", color=c, alpha=0.15 + 0.85 * p, lw=0.6 + 2.4 * p,
+                        label=f"{name} (most likely p={p:.2f})" if m == best else None)
+        ax.set(xlim=y_range, ylim=(3 * LANE_WIDTH_M, -3 * LANE_WIDTH_M), ylabel="lateral x (m)")
+        ax.set_title(f"test sample {i}", fontsize=8)
+    axes[-1, 0].set(xlabel="longitudinal y (m); grey: neighbours' histories, dashed: 12 ft lanes")
+    axes[0, 0].legend(fontsize=7, loc="upper left", ncol=3)
+    fig.suptitle(title, fontsize=9)
+    return save_figure(fig, out, also=("svg",))
+
+
+def plot_heatmaps(pred: Prediction, batch, out: str | Path, *, title: str, samples: list[int]) -> Path:
+    """The paper's qualitative figure: the mixture density over the road (log scale, brighter is more
+    likely) with history, ground truth and the most likely mode, one panel per sample."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(samples), 1, figsize=(11, 2.3 * len(samples) + 0.6), squeeze=False)
+    for ax, i in zip(axes[:, 0], samples):
+        h, f = batch.hist[i].cpu().numpy(), batch.fut[i].cpu().numpy()
+        ys = np.linspace(float(h[:, 1].min()) - 5, float(f[:, 1].max()) + 20, 300)
+        xs = np.linspace(-3 * LANE_WIDTH_M, 3 * LANE_WIDTH_M, 90)
+        dens = mixture_density(pred, i, xs, ys)
+        img = ax.imshow(np.log10(dens.T + 1e-6), extent=(ys[0], ys[-1], xs[-1], xs[0]), aspect="auto",
+                        cmap="inferno", vmin=-4, vmax=max(-3.5, float(np.log10(dens.max() + 1e-6))))
+        for k in (-2.5, -1.5, -0.5, 0.5, 1.5, 2.5):
+            ax.axhline(k * LANE_WIDTH_M, color="w", lw=0.6, ls=(0, (6, 6)), alpha=0.5)
+        ml = pred.most_likely()[i].detach().cpu().numpy()
+        ax.plot(h[:, 1], h[:, 0], "w.-", lw=1.5, label="history")
+        ax.plot(f[:, 1], f[:, 0], "--", color="cyan", lw=1.5, label="ground truth")
+        ax.plot(ml[:, 1], ml[:, 0], "-", color="lime", lw=1.5, label="most likely mode")
+        ax.set(ylabel="lateral x (m)")
+        ax.set_title(f"test sample {i}", fontsize=8)
+        fig.colorbar(img, ax=ax, pad=0.01, label="log10 density")
+    axes[-1, 0].set(xlabel="longitudinal y (m)")
+    axes[0, 0].legend(fontsize=7, loc="upper left", ncol=3)
+    fig.suptitle(title, fontsize=9)
     return save_figure(fig, out, also=("svg",))

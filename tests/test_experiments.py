@@ -191,3 +191,23 @@ def test_a_killed_run_resumes_and_all_reuses_every_run(tiny, capsys, monkeypatch
     assert "training" not in printed and "resuming" not in printed and "done, reusing" in printed
     for name in ("comparison", "complexity", "ablation", "fasnn-ablation", "missing", "kdm-curves", "efficiency"):
         assert (out / f"{name}.md").read_text().startswith("# ")
+
+
+def test_plot_runs_writes_every_figure_png_and_svg(tiny, tmp_path, capsys):
+    data, out = tiny
+    experiment("missing", tiny, capsys)  # reuses the module's runs
+    runs = [str(out / "runs" / name / "seed0") for name in ("teacher", "student")]
+    figures = tmp_path / "figures"
+    assert main(["plot", *runs, "--data", str(data), "--out", str(figures), "--samples", "2",
+                 "--eval-samples", "32", "--experiment", str(out / "missing.json")]) == 0
+    printed = capsys.readouterr().out
+    for name in ("modes", "heatmap_teacher_seed0", "heatmap_student_seed0", "rmse_horizon", "training_curves",
+                 "kdm_curves", "missing"):
+        assert (figures / f"{name}.png").read_bytes()[:8] == PNG, name
+        assert (figures / f"{name}.svg").read_text().lstrip().startswith("<?xml")
+        assert f"{name}.png" in printed
+    assert main(["plot", str(tmp_path), "--data", str(data), "--out", str(figures)]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    assert main(["plot", *runs, "--data", str(data), "--out", str(figures),
+                 "--experiment", str(out / "experiment.json")]) == 2
+    assert "not the JSON of 'hltp experiment missing'" in capsys.readouterr().err

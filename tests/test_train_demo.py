@@ -1,4 +1,4 @@
-"""'hltp demo' end to end at toy size: reports, plots, and a rerun that reuses everything."""
+"""'hltp demo' end to end at toy size: reports, ONNX, energy, plots, REPORT.md; a rerun reuses everything."""
 
 from __future__ import annotations
 
@@ -8,29 +8,49 @@ import pytest
 
 from hltp import cli
 
-ARGS = ["--minutes", "0.5", "--epochs", "1", "--train-samples", "64", "--no-progress"]
+ARGS = ["--minutes", "0.5", "--epochs", "1", "--cslstm-epochs", "1", "--train-samples", "64", "--no-progress"]
+MODELS = ("teacher", "student", "cslstm")
+PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.slow
-def test_demo_writes_reports_and_plots_and_reruns_from_cache(tmp_path, capsys):
+def test_demo_writes_the_whole_product_and_reruns_from_cache(tmp_path, capsys):
     out = tmp_path / "demo"
     assert cli.main(["demo", "--out", str(out), *ARGS]) == 0
     first = capsys.readouterr().out
-    reports = {m: json.loads((out / f"eval_{m}.json").read_text()) for m in ("teacher", "student", "cv")}
+    reports = {m: json.loads((out / f"eval_{m}.json").read_text()) for m in (*MODELS, "cv")}
     manifest = json.loads((out / "data" / "manifest.json").read_text())
     for name, r in reports.items():
         assert r["data"] == manifest["hash"] and len(r["rmse_m"]) == 5
         assert r["split_samples"] == manifest["splits"]["test"]["samples"]
         assert f"{r['rmse_m'][4]:.3f}" in first
     assert reports["student"]["samples"] == reports["cv"]["samples"]  # the same scored subset
-    for png in ("training_curves.png", "predictions.png"):
-        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for name in ("student", "student_step"):
+        assert json.loads((out / f"export_{name}.json").read_text())["verify"]["ok"]
+        assert (out / f"{name}.onnx").stat().st_size > 0
+    for m in MODELS:
+        energy = json.loads((out / f"energy_{m}.json").read_text())
+        bench = json.loads((out / f"bench_{m}.json").read_text())
+        assert energy["params"] == reports[m]["params"] and energy["macs_per_sample"] > 0
+        assert {"eager", "onnxruntime"} <= set(bench["latency_ms"])
+    for png in ("modes.png", "rmse_horizon.png", "training_curves.png", "kdm_curves.png", "heatmap_student.png"):
+        assert (out / png).read_bytes()[:8] == PNG and (out / png).with_suffix(".svg").exists()
+    report = (out / "REPORT.md").read_text()
+    for m in (*MODELS, "cv"):
+        assert f"| {m} | " in report and f"{reports[m]['rmse_avg_m']:.3f}" in report
+    assert "[student.onnx](student.onnx)" in report and "[energy_cslstm.json](energy_cslstm.json)" in report
+    assert "not available" in first or "student_efficient" in first  # the efficient student: trained or said
     ckpt = (out / "student" / "checkpoint.pt").read_bytes()
+    onnx = (out / "student.onnx").stat().st_mtime_ns
 
     assert cli.main(["demo", "--out", str(out), *ARGS]) == 0
     second = capsys.readouterr().out
-    assert "cache hit" in second and "reusing" in second
+    assert "cache hit" in second and "reusing" in second and "resuming" not in second
+    for step in ("teacher: done", "student: done", "cslstm: done", "evaluation student: done",
+                 "export student: done", "energy and latency cslstm: done"):
+        assert step in second
     assert (out / "student" / "checkpoint.pt").read_bytes() == ckpt  # finished runs are not retrained
+    assert (out / "student.onnx").stat().st_mtime_ns == onnx
     assert json.loads((out / "eval_student.json").read_text())["rmse_m"] == reports["student"]["rmse_m"]
 
     assert cli.main(["demo", "--out", str(out), *ARGS[:-1], "--seed", "9", "--no-progress"]) == 2

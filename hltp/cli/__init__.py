@@ -16,8 +16,8 @@ from hltp.errors import UserError
 from hltp.threads import apply_threads_argument
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
-COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "params", "bench",
-                             "energy", "predict", "config", "checkpoint")
+COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "plot", "predict",
+                             "params", "bench", "energy", "config", "checkpoint")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,18 +13,21 @@ def register(subparsers) -> None:
     d = DemoConfig()
     p = subparsers.add_parser(
         "demo",
-        help="simulate, prepare, train teacher and student (KDM), evaluate, plot",
+        help="the whole product: simulate, train, evaluate, export to ONNX, energy, plots, REPORT.md",
         description=(
             "End to end on the built-in simulator: simulate a highway, prepare samples, train a "
-            "small teacher, distill a small student with KDM, evaluate both and constant velocity "
-            "on the test split, print one table and write JSON reports and PNG plots under --out. "
-            "Small models on a subset of the training samples, so it takes minutes on 2 CPU "
-            "cores; rerunning finishes or reuses what is there."
+            "small teacher, distill a small student with KDM, train CS-LSTM, evaluate them and "
+            "constant velocity on the test split, export the student to ONNX (sequence and streaming, "
+            "verified with onnxruntime), measure energy and latency of every model, draw the plots and "
+            "write REPORT.md under --out. Small models on a subset of the training samples, so it takes "
+            "minutes on 2 CPU cores; rerunning reuses every finished step and says 'done' for it."
         ),
     )
     p.add_argument("--out", default="demo", help="output folder (default: demo)")
     p.add_argument("--minutes", type=float, default=d.minutes, help=f"simulated minutes (default {d.minutes:g})")
     p.add_argument("--epochs", type=int, default=d.epochs, help=f"epochs per model (default {d.epochs})")
+    p.add_argument("--cslstm-epochs", type=int, default=d.cslstm_epochs,
+                   help=f"CS-LSTM's epochs, the first half MSE pre-training (default {d.cslstm_epochs})")
     p.add_argument("--seed", type=int, default=d.seed, help=f"seed of everything (default {d.seed})")
     p.add_argument("--train-samples", type=int, default=d.max_train_samples,
                    help=f"training samples used per epoch, 0 = all (default {d.max_train_samples})")
@@ -39,13 +42,14 @@ def run(args: argparse.Namespace) -> int:
     from hltp.evaluate import format_table
 
     start = time.perf_counter()
-    cfg = DemoConfig(minutes=args.minutes, epochs=args.epochs, seed=args.seed,
+    cfg = DemoConfig(minutes=args.minutes, epochs=args.epochs, cslstm_epochs=args.cslstm_epochs, seed=args.seed,
                      max_train_samples=args.train_samples, progress=args.progress)
     reports = run_demo(args.out, cfg)
     print(format_table(reports))
     print(f"trained on {cfg.max_train_samples or 'all'} training samples per epoch for {cfg.epochs} "
           f"epochs with small demo models (not the paper's sizes); scored "
           f"{reports[0]['samples']:,} of {reports[0]['split_samples']:,} test samples")
-    print(f"wrote {args.out}/eval_*.json, training_curves.png, predictions.png "
+    print(f"wrote {args.out}/REPORT.md (one table of every model, links to every file), eval_*.json, "
+          f"student.onnx, student_step.onnx, energy_*.json, bench_*.json and the plots "
           f"in {time.perf_counter() - start:.0f} s")
     return 0

@@ -22,29 +22,43 @@ from hltp_export.runs import load_run
 from hltp_export.samples import data_batch
 
 
-def _stamp(run: Path, cfg: MeasureConfig) -> dict[str, Any]:
-    """What the cached reports depend on: the checkpoint file and the settings."""
+def checkpoint_stamp(run: str | Path) -> dict[str, int]:
+    """What a file derived from a run depends on: its checkpoint's size and modification time."""
     stat = ck.checkpoint_path(run).stat()
-    return {"checkpoint_mtime_ns": stat.st_mtime_ns, "checkpoint_bytes": stat.st_size,
-            "settings": json.loads(json.dumps(asdict(cfg)))}
+    return {"checkpoint_mtime_ns": stat.st_mtime_ns, "checkpoint_bytes": stat.st_size}
+
+
+def _stamp(run: Path, cfg: MeasureConfig) -> dict[str, Any]:
+    return {**checkpoint_stamp(run), "settings": json.loads(json.dumps(asdict(cfg)))}
+
+
+def is_measured(run: str | Path, energy_json: Path, bench_json: Path, cfg: MeasureConfig) -> bool:
+    """Whether both files hold reports of this checkpoint under these settings."""
+    if not (energy_json.exists() and bench_json.exists()):
+        return False
+    stamp = _stamp(Path(run), cfg)
+    return all(json.loads(p.read_text()).get("stamp") == stamp for p in (energy_json, bench_json))
 
 
 def measure_run(run: str | Path, data: str | Path, energy_json: Path, bench_json: Path,
-                cfg: MeasureConfig = MeasureConfig()) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``(energy report, bench report)`` of ``run`` on ``data``'s test split, written to the two files."""
+                cfg: MeasureConfig = MeasureConfig(), *,
+                onnx_path: Path | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(energy report, bench report)`` of ``run`` on ``data``'s test split, written to the two files.
+
+    ``onnx_path``: an exported graph of this run for the onnxruntime timing (else one is exported).
+    """
     run = Path(run)
+    if is_measured(run, energy_json, bench_json, cfg):
+        return json.loads(energy_json.read_text()), json.loads(bench_json.read_text())
     stamp = _stamp(run, cfg)
-    if energy_json.exists() and bench_json.exists():
-        energy, bench = json.loads(energy_json.read_text()), json.loads(bench_json.read_text())
-        if energy.get("stamp") == stamp == bench.get("stamp"):
-            return energy, bench
     loaded = load_run(run)
     batch = data_batch(data, cfg.energy_samples, split="test")
     energy = estimate_energy(loaded.model, batch, EnergyConfig(samples=cfg.energy_samples))
     energy.update(model=loaded.kind, run=str(run), data=str(data), split="test", stamp=stamp)
     bench = benchmark(loaded.model, batch, BenchConfig(backends=cfg.backends, warmup=cfg.warmup,
                                                        repeats=cfg.repeats,
-                                                       throughput_repeats=cfg.throughput_repeats))
+                                                       throughput_repeats=cfg.throughput_repeats),
+                      onnx_path=onnx_path)
     bench.update(model=loaded.kind, run=str(run), params=loaded.params, inputs=f"{data} (test)", stamp=stamp)
     atomic_write_json(energy_json, energy)
     atomic_write_json(bench_json, bench)
