@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+
+from hltp.threads import add_threads_argument
 import time
 
 
@@ -34,6 +36,7 @@ def register(subparsers) -> None:
                    help="TOML applied to every training run (e.g. [train] device); the budget sets "
                         "epochs, batch size, lr and sample counts")
     p.add_argument("--device", default=None, choices=["cpu", "cuda"], help="training and evaluation device")
+    add_threads_argument(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
                    help="show progress bars (default: off)")
     p.set_defaults(func=run)

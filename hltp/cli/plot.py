@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.threads import add_threads_argument
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -26,6 +28,7 @@ def register(subparsers) -> None:
                    help="test samples scored for rmse_horizon.png, 0 = all (default: 2000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sample choice (default: 0)")
     p.add_argument("--split", default="test", help="split to draw from (default: test)")
+    add_threads_argument(p)
     p.add_argument("--experiment", action="append", default=[], metavar="missing.json",
                    help="also draw the missing-data curve of this 'hltp experiment missing' JSON")
     p.set_defaults(func=run)
