@@ -74,3 +74,59 @@ def leaky_step(
     spike = params.surrogate(v_pre, params.threshold)
     v_next = torch.addcmul(v_pre, spike, params.threshold, value=-1.0)  # V_pre - spike * U0
     return spike, v_pre, NeuronState(v=v_next)
+
+
+class IntegratorState(NamedTuple):
+    """State of a non-spiking leaky integrator between steps."""
+
+    v: Tensor  # (B, H): membrane voltage, the readout's output
+
+
+class RecurrentState(NamedTuple):
+    """State of a recurrent spiking cell between steps."""
+
+    neuron: NeuronState  # v (B, H)
+    spike: Tensor  # (B, H): the last step's spikes, fed back through the recurrent synapse
+
+
+def integrator_step(current: Tensor, state: IntegratorState, beta: Tensor) -> IntegratorState:
+    """One step of a leaky integrator that never fires: ``V = beta * V + I``.
+
+    The usual regression readout of a spiking network: the membrane voltage is
+    the output, so it stays analog while its input stays spikes.
+
+    >>> s = integrator_step(torch.tensor([[1.0]]), IntegratorState(torch.tensor([[2.0]])), torch.tensor(0.5))
+    >>> s.v.item()
+    2.0
+    """
+    return IntegratorState(v=torch.addcmul(current, beta, state.v))
+
+
+def recurrent_current(current: Tensor, spike: Tensor, weight: Tensor) -> Tensor:
+    """Synaptic input of a recurrent cell: ``I_t = current + R s_{t-1}``.
+
+    ``current`` (B, H) is the feed-forward part, ``spike`` (B, H) the previous
+    step's spikes, ``weight`` R (H, H). Each spike adds one column of R: on
+    spiking hardware, ``H`` accumulates per spike, no multiplies.
+    """
+    return torch.addmm(current, spike, weight.t())  # (B, H)
+
+
+def recurrent_step(
+    current: Tensor, state: RecurrentState, weight: Tensor, params: NeuronParams
+) -> tuple[Tensor, Tensor, RecurrentState]:
+    """One step of a recurrent FA-SNN cell, from the feed-forward ``current`` (B, H).
+
+    ``I_t = current + R s_{t-1}``, then :func:`leaky_step`; the new spikes are
+    the state's ``spike`` for the next step.
+
+    >>> from fasnn.surrogate import exp_surrogate
+    >>> p = NeuronParams(beta=torch.tensor(0.5), rest=torch.tensor(0.0),
+    ...                  threshold=torch.tensor([1.0, 1.0]), surrogate=exp_surrogate())
+    >>> s = RecurrentState(NeuronState(torch.zeros(1, 2)), spike=torch.tensor([[1.0, 0.0]]))
+    >>> spike, v_pre, s = recurrent_step(torch.tensor([[0.2, 0.2]]), s, torch.tensor([[0.0, 0.0], [1.0, 0.0]]), p)
+    >>> spike.tolist(), [round(v, 2) for v in v_pre[0].tolist()]
+    ([[0.0, 1.0]], [0.2, 1.2])
+    """
+    spike, v_pre, neuron = leaky_step(recurrent_current(current, state.spike, weight), state.neuron, params)
+    return spike, v_pre, RecurrentState(neuron=neuron, spike=spike)
