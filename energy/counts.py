@@ -15,8 +15,16 @@ that moment (through forward hooks on every submodule). It counts
 * neuron updates and output spikes of spiking-neuron modules (snntorch
   neurons, ``fasnn.AdaptiveLeaky``): one update per neuron per step;
   ``firing_rate = output spikes / neuron updates``.
+* ``effective_macs``: of those MACs, the ones whose activation operand (the
+  left one, the input of a ``Linear``) is non-zero, NeuroBench's
+  "Effective MACs" (the recurrent half of an LSTM/GRU counts as dense);
+* membrane updates: neuron updates of spiking neurons and of non-spiking
+  ``fasnn.LeakyIntegrator`` readouts (their output spikes: none), plus the
+  hidden and cell state elements an LSTM/GRU layer rewrites each step
+  (``recurrent_state_updates``), for the memory model's state traffic;
 * FFTs (``_fft_r2c``, ``_fft_c2c``, ``_fft_c2r``) by :func:`fft_op_counts`; a DFT
-  taken as a product with a basis matrix (as ``fasnn`` does) counts as MACs.
+  taken as a product with ``fasnn``'s real DFT basis (``fasnn.fourier.dft_basis``,
+  recognised by value) counts as the real FFT of the same length, not as MACs.
 
 Not counted: bias additions, element-wise activations, normalisation,
 softmax, reductions and data movement. Spike detection is by value, so a
@@ -55,11 +63,25 @@ class LayerCounts:
     output_spikes: int = 0         # spikes the layer's neurons emit
     fft_mults: int = 0             # real multiplies in FFTs
     fft_adds: int = 0              # real additions in FFTs
+    effective_macs: int = 0        # MACs whose activation operand is non-zero (NeuroBench)
+    recurrent_state_updates: int = 0  # LSTM/GRU hidden and cell elements rewritten per step
+
+    @property
+    def activation_sparsity(self) -> float | None:
+        """Fraction of neuron outputs that are 0 (NeuroBench's activation sparsity), None without neurons."""
+        return 1.0 - self.output_spikes / self.neuron_updates if self.neuron_updates and self.fires else None
+
+    @property
+    def fires(self) -> bool:
+        """Whether this layer's neurons spike (False for non-spiking integrators)."""
+        return self.spiking_updates > 0
+
+    spiking_updates: int = 0       # neuron updates of spiking neurons (the rest are integrators)
 
     @property
     def firing_rate(self) -> float | None:
-        """Spikes per neuron update, or None where the layer has no neurons."""
-        return self.output_spikes / self.neuron_updates if self.neuron_updates else None
+        """Spikes per spiking-neuron update, or None where the layer has no spiking neurons."""
+        return self.output_spikes / self.spiking_updates if self.spiking_updates else None
 
     @property
     def input_spike_rate(self) -> float | None:
@@ -141,9 +163,27 @@ def _product(layer: LayerCounts, a: Tensor, b: Tensor, rows: int, inner: int, co
         layer.spike_input_elements += b.numel()
     else:
         layer.macs += dense
+        layer.effective_macs += int(a.count_nonzero()) * cols  # each non-zero input reaches cols outputs
+
+
+def is_dft_basis(t: Tensor) -> bool:
+    """True when ``t`` (2K, T) is ``fasnn``'s real DFT basis of a T-step window, stacked."""
+    if not isinstance(t, Tensor) or t.dim() != 2 or t.shape[0] != 2 * (t.shape[1] // 2 + 1):
+        return False
+    try:
+        from fasnn.fourier import dft_basis
+    except ImportError:
+        return False
+    ref = dft_basis(t.shape[1], dtype=t.dtype, device=t.device).reshape(t.shape)
+    return bool(torch.equal(t, ref))
 
 
 def _count_mm(layer: LayerCounts, a: Tensor, b: Tensor) -> None:
+    if is_dft_basis(a):  # a one-sided real DFT of every column of b, taken as a product
+        mults, adds = fft_op_counts(a.shape[1], real_input=True)
+        layer.fft_mults += b.shape[1] * mults
+        layer.fft_adds += b.shape[1] * adds
+        return
     _product(layer, a, b, a.shape[0], a.shape[1], b.shape[1])
 
 
@@ -175,6 +215,9 @@ def _count_conv(layer: LayerCounts, x: Tensor, w: Tensor, stride, padding, dilat
         layer.spike_input_elements += x.numel()
     else:
         layer.macs += dense
+        reach = torch.ops.aten.convolution.default((x != 0).to(w.dtype), torch.ones_like(w), None, stride,
+                                                   padding, dilation, transposed, output_padding, groups)
+        layer.effective_macs += int(reach.sum().round())
 
 
 def _count_rnn_layer(layer: LayerCounts, x: Tensor, w_ih: Tensor, w_hh: Tensor) -> None:
@@ -185,6 +228,10 @@ def _count_rnn_layer(layer: LayerCounts, x: Tensor, w_ih: Tensor, w_hh: Tensor) 
     recurrent = steps_batch * w_hh.numel()  # hidden state is never a spike tensor
     layer.dense_macs += recurrent
     layer.macs += recurrent
+    layer.effective_macs += recurrent
+    hidden = w_hh.shape[1]
+    # An LSTM (4 gates) rewrites h and c each step, a GRU (3 gates) h only.
+    layer.recurrent_state_updates += steps_batch * hidden * (2 if w_ih.shape[0] == 4 * hidden else 1)
 
 
 def _count_fft(layer: LayerCounts, x: Tensor, dims, real_input: bool,
@@ -232,6 +279,15 @@ def is_spiking_neuron(module: nn.Module) -> bool:
     except ImportError:  # snntorch is optional for the application's ANN models
         return False
     return isinstance(module, snntorch.SpikingNeuron)
+
+
+def is_integrator(module: nn.Module) -> bool:
+    """A module whose forward is one step of non-spiking leaky integrators (``fasnn.LeakyIntegrator``)."""
+    try:
+        from fasnn import LeakyIntegrator
+    except ImportError:
+        return False
+    return isinstance(module, LeakyIntegrator)
 
 
 def _first_tensor(out: Any) -> Tensor | None:
@@ -283,11 +339,15 @@ def count_operations(model: nn.Module, *args: Any, samples: int | None = None, *
 
     def pop(module, _inputs, output):
         stack.pop()
+        out = _first_tensor(output)
+        if out is None:
+            return
         if is_spiking_neuron(module):
-            spikes = _first_tensor(output)
-            if spikes is not None:
-                layers[names[module]].neuron_updates += spikes.numel()
-                layers[names[module]].output_spikes += int(spikes.count_nonzero())
+            layers[names[module]].neuron_updates += out.numel()
+            layers[names[module]].spiking_updates += out.numel()
+            layers[names[module]].output_spikes += int(out.count_nonzero())
+        elif is_integrator(module):
+            layers[names[module]].neuron_updates += out.numel()
 
     for module in names:
         if module is not model:

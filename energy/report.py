@@ -2,15 +2,26 @@
 
 Scope: the inference of one forward pass per sample, from the operation
 counts of :mod:`hltp_energy.counts` (measured on real samples, so firing
-rates are the model's own) priced with a preset of :mod:`hltp_energy.presets`.
-Only arithmetic is priced; memory traffic, data movement, control and static
-power are not, so the figures are a lower bound on a real chip's energy and
-meaningful mostly as ratios between models under the same preset.
+rates are the model's own) priced with a preset of :mod:`hltp_energy.presets`
+and, separately, the memory traffic priced with :mod:`hltp_energy.memory`.
+Control, leakage and static power are not priced, so the figures are a lower
+bound on a real chip's energy and meaningful mostly as ratios between models
+under the same preset.
 
-* SNN estimate: ``MACs x E_mac + SOPs x E_ac + neuron updates x E_neuron
-  + FFT multiplies x (E_mac - E_ac) + FFT additions x E_ac``.
-* ANN-equivalent: the same network with every product dense,
-  ``(dense MACs + neuron updates) x E_mac`` plus the same FFT cost.
+* SNN estimate (compute): ``MACs x E_mac + SOPs x E_ac + membrane updates x
+  E_neuron + FFT multiplies x (E_mac - E_ac) + FFT additions x E_ac``.
+* ANN-equivalent (compute): the same network with every product dense,
+  ``(dense MACs + membrane updates) x E_mac`` plus the same FFT cost.
+* Memory: ``weight reads x E_weight + (state reads + writes) x E_state``; the
+  ANN-equivalent reads a weight for every dense MAC.
+
+``energy_pj`` and ``ann_energy_pj`` are compute only; ``memory_energy_pj``,
+``ann_memory_energy_pj``, ``total_energy_pj`` (compute + memory) and
+``ann_total_energy_pj`` add the memory. ``neurobench`` repeats the counts
+under NeuroBench's metric names (Yik et al., "NeuroBench", Nature
+Communications 2025): effective MACs, effective ACs (= SOPs), synaptic
+operations (dense, every product counted), activation sparsity, membrane
+updates. Tables print every energy in nJ per sample.
 
 >>> import torch
 >>> lin = torch.nn.Linear(4, 3)
@@ -19,6 +30,8 @@ meaningful mostly as ratios between models under the same preset.
 (6.0, 0.0, 5.4)
 >>> report["ann_energy_pj"]["fp32"]  # 12 MACs x 4.6 pJ
 55.2
+>>> report["memory_energy_pj"]["fp32"]  # 6 weight reads x 5 pJ (8 KB SRAM, 32-bit words)
+30.0
 """
 
 from __future__ import annotations
@@ -29,6 +42,7 @@ from typing import Any
 from torch import nn
 
 from hltp_energy.counts import LayerCounts, count_operations
+from hltp_energy.memory import MemoryModel, memory_model
 from hltp_energy.presets import EnergyPreset, get_preset
 
 
@@ -50,8 +64,52 @@ def ann_energy_pj(c: LayerCounts, p: EnergyPreset) -> float:
     return (c.dense_macs + c.neuron_updates) * p.mac_pj + c.fft_mults * p.mult_pj + c.fft_adds * p.ac_pj
 
 
+def weight_reads(c: LayerCounts) -> int:
+    """Weights read: one per MAC and per synaptic operation."""
+    return c.macs + c.sops
+
+
+def state_accesses(c: LayerCounts) -> int:
+    """State reads (= writes): each membrane update and each LSTM/GRU state element rewritten."""
+    return c.neuron_updates + c.recurrent_state_updates
+
+
+def memory_energy_pj(c: LayerCounts, m: MemoryModel) -> float:
+    """Memory energy (pJ) of the counts ``c``: weight reads plus state reads and writes."""
+    if m.spike_ops_included:  # Loihi: SOPs and neuron updates pay their memory in their own figures
+        return c.macs * m.weight_pj + 2 * c.recurrent_state_updates * m.state_pj
+    return weight_reads(c) * m.weight_pj + 2 * state_accesses(c) * m.state_pj
+
+
+def ann_memory_energy_pj(c: LayerCounts, m: MemoryModel) -> float:
+    """Memory energy (pJ) of the ANN-equivalent: a weight read per dense MAC, the same state."""
+    return c.dense_macs * m.weight_pj + 2 * state_accesses(c) * m.state_pj
+
+
 def _round(x: float) -> float:
     return float(f"{x:.6g}")
+
+
+def _size(module: nn.Module) -> str:
+    """A layer's size as its shape: ``in->out`` of a synapse, ``n`` neurons, ``in->hidden`` of an RNN."""
+    for a, b in (("in_features", "out_features"), ("input_size", "hidden_size"), ("in_channels", "out_channels")):
+        if hasattr(module, a) and hasattr(module, b):
+            return f"{getattr(module, a)}->{getattr(module, b)}"
+    return str(module.size) if isinstance(getattr(module, "size", None), int) else ""
+
+
+def _layer(c: LayerCounts, n: int, module: nn.Module, presets, memories) -> dict[str, Any]:
+    sparsity = c.activation_sparsity
+    return {
+        "module": c.module, "size": _size(module), "macs": c.macs / n, "effective_macs": c.effective_macs / n,
+        "sops": c.sops / n, "dense_macs": c.dense_macs / n, "neuron_updates": c.neuron_updates / n,
+        "membrane_updates": c.neuron_updates / n, "fft_ops": (c.fft_mults + c.fft_adds) / n,
+        "activation_sparsity": None if sparsity is None else _round(sparsity),
+        "weight_reads": weight_reads(c) / n, "state_reads": state_accesses(c) / n,
+        "state_writes": state_accesses(c) / n,
+        "energy_pj": {p.name: _round(snn_energy_pj(c, p) / n) for p in presets},
+        "memory_energy_pj": {m.preset: _round(memory_energy_pj(c, m) / n) for m in memories},
+    }
 
 
 def estimate_energy(model: nn.Module, batch: Any, cfg: EnergyConfig | None = None) -> dict[str, Any]:
@@ -59,29 +117,53 @@ def estimate_energy(model: nn.Module, batch: Any, cfg: EnergyConfig | None = Non
 
     Keys: ``params``, ``samples``, ``macs_per_sample``, ``sops_per_sample``,
     ``dense_macs_per_sample``, ``neuron_updates_per_sample``,
-    ``fft_ops_per_sample``, ``energy_pj`` and ``ann_energy_pj`` (per preset,
-    per sample), ``firing_rate`` and ``input_spike_rate`` (per layer), and
-    ``layers`` (per-layer counts per sample).
+    ``fft_ops_per_sample``, ``energy_pj`` and ``ann_energy_pj`` (compute only,
+    per preset, per sample), ``firing_rate`` and ``input_spike_rate`` (per
+    layer), ``layers`` (per-layer counts, memory traffic and energies per
+    sample); and the memory: ``weight_reads_per_sample``,
+    ``state_reads_per_sample``, ``state_writes_per_sample``, ``memory`` (the
+    memory model per preset), ``memory_energy_pj``, ``ann_memory_energy_pj``,
+    ``total_energy_pj``, ``ann_total_energy_pj``; ``neurobench`` (the counts
+    under NeuroBench's names) and ``activation_sparsity``.
     """
     cfg = cfg or EnergyConfig()
     presets = [get_preset(name) for name in cfg.presets]
+    params = sum(p.numel() for p in model.parameters())
+    memories = [memory_model(p.name, weight_bytes=params * memory_model(p.name, 0).word_bits // 8)
+                for p in presets]
     counts = count_operations(model.eval(), batch)
     total, n = counts.total(), counts.samples
-    layers = {
-        name: {"module": c.module, "macs": c.macs / n, "sops": c.sops / n, "dense_macs": c.dense_macs / n,
-               "neuron_updates": c.neuron_updates / n, "fft_ops": (c.fft_mults + c.fft_adds) / n}
-        for name, c in counts.layers.items()
-    }
+    modules = dict(model.named_modules())
+    layers = {name: _layer(c, n, modules[name], presets, memories) for name, c in counts.layers.items()}
+    compute = {p.name: snn_energy_pj(total, p) / n for p in presets}
+    ann = {p.name: ann_energy_pj(total, p) / n for p in presets}
+    memory = {m.preset: memory_energy_pj(total, m) / n for m in memories}
+    ann_memory = {m.preset: ann_memory_energy_pj(total, m) / n for m in memories}
+    sparsity = total.activation_sparsity
     return {
-        "params": sum(p.numel() for p in model.parameters()),
+        "params": params,
         "samples": n,
         "macs_per_sample": _round(total.macs / n),
         "sops_per_sample": _round(total.sops / n),
         "dense_macs_per_sample": _round(total.dense_macs / n),
         "neuron_updates_per_sample": _round(total.neuron_updates / n),
         "fft_ops_per_sample": _round((total.fft_mults + total.fft_adds) / n),
-        "energy_pj": {p.name: _round(snn_energy_pj(total, p) / n) for p in presets},
-        "ann_energy_pj": {p.name: _round(ann_energy_pj(total, p) / n) for p in presets},
+        "energy_pj": {k: _round(v) for k, v in compute.items()},
+        "ann_energy_pj": {k: _round(v) for k, v in ann.items()},
+        "weight_reads_per_sample": _round(weight_reads(total) / n),
+        "state_reads_per_sample": _round(state_accesses(total) / n),
+        "state_writes_per_sample": _round(state_accesses(total) / n),
+        "memory_energy_pj": {k: _round(v) for k, v in memory.items()},
+        "ann_memory_energy_pj": {k: _round(v) for k, v in ann_memory.items()},
+        "total_energy_pj": {k: _round(compute[k] + memory[k]) for k in compute},
+        "ann_total_energy_pj": {k: _round(ann[k] + ann_memory[k]) for k in ann},
+        "activation_sparsity": None if sparsity is None else _round(sparsity),
+        "neurobench": {
+            "effective_macs": _round(total.effective_macs / n), "effective_acs": _round(total.sops / n),
+            "synaptic_operations": _round(total.dense_macs / n),
+            "activation_sparsity": None if sparsity is None else _round(sparsity),
+            "membrane_updates": _round(total.neuron_updates / n),
+        },
         "firing_rate": {name: _round(c.firing_rate) for name, c in counts.layers.items()
                         if c.firing_rate is not None},
         "input_spike_rate": {name: _round(c.input_spike_rate) for name, c in counts.layers.items()
@@ -89,6 +171,7 @@ def estimate_energy(model: nn.Module, batch: Any, cfg: EnergyConfig | None = Non
         "layers": layers,
         "presets": {p.name: {"mac_pj": p.mac_pj, "ac_pj": p.ac_pj, "neuron_update_pj": p.neuron_update_pj,
                              "source": p.source} for p in presets},
+        "memory": {m.preset: m.to_dict() for m in memories},
     }
 
 
@@ -99,15 +182,20 @@ def _si(x: float) -> str:
     return f"{x:.1f}"
 
 
+def _nj(pj: float) -> str:
+    return f"{pj / 1e3:.3g}"
+
+
 def markdown_table(rows: dict[str, dict[str, Any]], preset: str = "fp32") -> str:
-    """A paper-style table, one row per named report, energies in nJ under ``preset``.
+    """A paper-style table, one row per named report, energies in nJ per sample under ``preset``.
 
     Rows with latency figures (``latency_ms``, from ``hltp bench``) get their batch-1
     onnxruntime latency too.
     """
     with_latency = any("latency_ms" in r for r in rows.values())
     head = ["Model", "Params (K)", "MACs/sample", "SOPs/sample", "Firing rate",
-            f"Energy {preset} (nJ)", f"ANN-equiv. {preset} (nJ)"]
+            f"Energy {preset} (nJ)", f"ANN-equiv. {preset} (nJ)", f"+ memory {preset} (nJ)",
+            f"ANN-equiv. + memory {preset} (nJ)"]
     if with_latency:
         head.append("Latency b=1 ORT (ms)")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -115,9 +203,44 @@ def markdown_table(rows: dict[str, dict[str, Any]], preset: str = "fp32") -> str
         rates = list(r["firing_rate"].values())
         rate = f"{sum(rates) / len(rates):.3f}" if rates else "-"
         cells = [name, f"{r['params'] / 1e3:.2f}", _si(r["macs_per_sample"]), _si(r["sops_per_sample"]), rate,
-                 f"{r['energy_pj'][preset] / 1e3:.1f}", f"{r['ann_energy_pj'][preset] / 1e3:.1f}"]
+                 _nj(r["energy_pj"][preset]), _nj(r["ann_energy_pj"][preset]),
+                 _nj(r["total_energy_pj"][preset]), _nj(r["ann_total_energy_pj"][preset])]
         if with_latency:
             ort = (r.get("latency_ms") or {}).get("onnxruntime")
             cells.append(f"{ort['median']:.3f}" if ort else "-")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def layer_table(report: dict[str, Any], preset: str = "fp32") -> str:
+    """The per-layer table of one report: counts, sparsity, memory traffic and energy (nJ) per sample."""
+    head = ["Layer", "Module", "Size", "MACs", "Eff. MACs", "SOPs", "Membrane upd.", "Act. sparsity", "FFT ops",
+            "Weight reads", "State R/W", f"Compute {preset} (nJ)", f"Memory {preset} (nJ)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, c in report["layers"].items():
+        sparsity = "-" if c["activation_sparsity"] is None else f"{c['activation_sparsity']:.3f}"
+        cells = [name or "(top)", c["module"], c["size"] or "-", _si(c["macs"]), _si(c["effective_macs"]),
+                 _si(c["sops"]), _si(c["membrane_updates"]), sparsity, _si(c["fft_ops"]), _si(c["weight_reads"]),
+                 f"{_si(c['state_reads'])} / {_si(c['state_writes'])}",
+                 _nj(c["energy_pj"][preset]), _nj(c["memory_energy_pj"][preset])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def summary_lines(report: dict[str, Any]) -> list[str]:
+    """Model size, NeuroBench metrics and energies per preset (nJ per sample), one line each."""
+    nb = report["neurobench"]
+    sparsity = "-" if nb["activation_sparsity"] is None else f"{nb['activation_sparsity']:.4f}"
+    lines = [
+        f"model size: {report['params']:,} parameters (layer sizes in the table above)",
+        f"NeuroBench (per sample): effective MACs {_si(nb['effective_macs'])}, effective ACs "
+        f"{_si(nb['effective_acs'])}, synaptic operations (dense) {_si(nb['synaptic_operations'])}, "
+        f"activation sparsity {sparsity}, membrane updates {_si(nb['membrane_updates'])}",
+        "energy per sample (nJ), SNN / ANN-equivalent; compute only, then with memory:",
+    ]
+    for p in report["energy_pj"]:
+        m = report["memory"][p]
+        lines.append(f"  {p}: {_nj(report['energy_pj'][p])} / {_nj(report['ann_energy_pj'][p])}; "
+                     f"{_nj(report['total_energy_pj'][p])} / {_nj(report['ann_total_energy_pj'][p])} "
+                     f"(weights from {m['weight_memory']}, {m['weight_pj']:g} pJ per {m['word_bits']}-bit read)")
+    return lines

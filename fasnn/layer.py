@@ -80,12 +80,17 @@ class FASNNOutput(NamedTuple):
         the spectrum divided by ``T**2`` (so its scale does not grow with T),
         frequency-major: column ``2 H + k H + h`` is frequency k of neuron h.
         """
-        steps, batch, _ = self.spikes.shape
         parts = [self.spikes.mean(dim=0), self.voltage[-1]]  # (B, H) each
         if self.spectrum is not None:
-            spec = (self.spectrum / steps**2).permute(1, 0, 2)  # (B, K, H)
-            parts.append(spec.reshape(batch, -1))  # (B, K * H)
+            parts.append(self.spectrum_features())  # (B, K * H)
         return torch.cat(parts, dim=1)
+
+    def spectrum_features(self) -> Tensor:
+        """(B, K * H) the spectrum divided by ``T**2``, frequency-major (the tail of :meth:`features`)."""
+        if self.spectrum is None:
+            raise ValueError("this output carries no spectrum (fourier=False)")
+        steps, batch, _ = self.spikes.shape
+        return (self.spectrum / steps**2).permute(1, 0, 2).reshape(batch, -1)  # (B, K, H) -> (B, K * H)
 
 
 class FASNN(nn.Module):

@@ -36,7 +36,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor, nn
 
-from .functional import NeuronState, RecurrentState, recurrent_current
+from .functional import RecurrentState
 from .neuron import AdaptiveLeaky
 
 
@@ -103,8 +103,9 @@ class RecurrentFASNN(nn.Module):
         if tuple(state.spike.shape) != tuple(current.shape):
             raise ValueError(f"state has shape {tuple(state.spike.shape)} but the current has shape "
                              f"{tuple(current.shape)}; make a new state with init_state({current.shape[0]})")
-        total = recurrent_current(current, state.spike, self.recurrent.weight)  # (B, H)
-        spike, v_pre, neuron = self.neuron(total, state.neuron)
+        # I_t = current + R s_{t-1} (fasnn.functional.recurrent_current), through the Linear module so
+        # per-layer counters and hooks see the recurrent synapse as a layer of its own.
+        spike, v_pre, neuron = self.neuron(current + self.recurrent(state.spike), state.neuron)  # (B, H)
         return spike, v_pre, RecurrentState(neuron=neuron, spike=spike)
 
     def step(self, x_t: Tensor, state: RecurrentState) -> tuple[Tensor, Tensor, RecurrentState]:

@@ -75,8 +75,10 @@ def test_fasnn_layer_counts_neurons_spikes_and_spectrum() -> None:
     assert neuron.output_spikes == int(out.spikes.sum())
     assert neuron.firing_rate == pytest.approx(out.spikes.mean().item())
     assert counts.layers["synapse"].macs == 8 * 4 * 3 * 5
-    # fasnn takes the spectrum as one product with a fixed (2 K, T) DFT basis: K = 5.
-    assert counts.layers[""].macs == (2 * 5) * 8 * (4 * 5)
+    # fasnn takes the spectrum as one product with its (2 K, T) DFT basis: counted as B * H = 20 real
+    # FFTs of length 8 (24 multiplies, 36 additions each), not as MACs.
+    assert counts.layers[""].macs == 0
+    assert (counts.layers[""].fft_mults, counts.layers[""].fft_adds) == (20 * 24, 20 * 36)
 
 
 class Spectrum(nn.Module):

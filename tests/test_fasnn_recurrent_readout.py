@@ -44,7 +44,9 @@ def test_module_step_equals_the_pure_function() -> None:
     for x_t in x:
         spike, v_pre, state = cell.step(x_t, state)
         s2, v2, pure = recurrent_step(cell.synapse(x_t), pure, cell.recurrent.weight, cell.neuron.params())
-        assert torch.equal(spike, s2) and torch.equal(v_pre, v2) and torch.equal(state.neuron.v, pure.neuron.v)
+        assert torch.equal(spike, s2)
+        torch.testing.assert_close(v_pre, v2)
+        torch.testing.assert_close(state.neuron.v, pure.neuron.v)
 
 
 def test_sequence_constant_input_and_steps_agree() -> None:

@@ -11,6 +11,7 @@ from model_batches import (assert_batched_equals_each_alone, assert_every_parame
                            random_batch, with_absent_agents_scrambled)
 
 from hltp.config import apply_overrides, from_dict, to_dict
+from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig
 
 VARIANTS = {
@@ -24,7 +25,23 @@ VARIANTS = {
     "E_unimodal": {"multimodal": False},
     "maneuvers_3x3": {"n_lon": 3},
     "no_velocity_anchor": {"velocity_anchor": False},
+    "lstm_decoder": {"decoder": DecoderConfig(hidden=80, kind="lstm")},
+    "oneshot_decoder": {"decoder": DecoderConfig(hidden=80, kind="oneshot")},
+    "oneshot_basis": {"decoder": DecoderConfig(hidden=80, kind="oneshot", basis=6)},
+    "spiking_decoder": {"decoder": DecoderConfig(hidden=80, kind="spiking")},
+    "spike_readout": {"readout": "spikes"},
+    "spike_readout_no_fourier": {"readout": "spikes", "fourier": False},
+    "oneshot_spikes": {"readout": "spikes", "decoder": DecoderConfig(hidden=80, kind="oneshot")},
+    "spiking_spikes": {"readout": "spikes", "decoder": DecoderConfig(hidden=80, kind="spiking"),
+                       "multimodal": False},
 }
+# Random batches are too quiet to make the FA-SNN fire; the spike readout's synapse learns only from spikes.
+LOUD = {name for name, changes in VARIANTS.items() if changes.get("readout") == "spikes"}
+
+
+def loud(batch):
+    """``batch`` with its visual vectors scaled up, so the FA-SNN fires."""
+    return dataclasses.replace(batch, visual=10.0 * batch.visual)
 
 
 def student(**changes) -> Student:
@@ -37,13 +54,14 @@ def test_variant_predicts_valid_distributions_and_learns(name):
     changes = VARIANTS[name]
     model = student(**changes)
     batch = random_batch(4, n_lon=changes.get("n_lon", 2))
+    batch = loud(batch) if name in LOUD else batch
     pred = model(batch)
     assert_valid_variant_prediction(pred, 4, changes)
     assert pred.aux == {}
     assert_every_parameter_learns(model, batch)
 
 
-@pytest.mark.parametrize("name", ["FA-SNN", "D_recurrent"])
+@pytest.mark.parametrize("name", ["FA-SNN", "D_recurrent", "oneshot_spikes", "spiking_decoder"])
 def test_two_scenes_batched_equal_each_alone(name):
     model = student(**VARIANTS[name]).eval()
     assert_batched_equals_each_alone(model, random_batch(2, seed=3))
@@ -119,9 +137,37 @@ def test_config_round_trips_and_overrides():
     assert from_dict(StudentConfig, to_dict(cfg)) == cfg
     with pytest.raises(ValueError, match="neuron"):
         Student(StudentConfig(neuron="lif"))
+    cfg = apply_overrides(StudentConfig(), ["decoder.kind=spiking", "readout=spikes"])
+    assert (cfg.decoder.kind, cfg.readout) == ("spiking", "spikes")
+    with pytest.raises(Exception, match="lstm"):
+        apply_overrides(StudentConfig(), ["decoder.kind=gru"])
+    with pytest.raises(ValueError, match="spiking student"):
+        Student(StudentConfig(neuron="recurrent", readout="spikes"))
+    with pytest.raises(ValueError, match="basis"):
+        Student(StudentConfig(decoder=DecoderConfig(kind="lstm", basis=4)))
 
 
-@pytest.mark.parametrize("name", ["FA-SNN", "E_unimodal", "maneuvers_3x3", "no_velocity_anchor"])
+def test_spike_readout_feeds_spikes_to_its_synapse_and_keeps_the_spectrum():
+    model = student(readout="spikes").eval()
+    batch = loud(random_batch(3, seed=8))
+    seen = []
+    handle = model.spike_readout.synapse.register_forward_hook(lambda m, i, o: seen.append(i[0]))
+    with torch.no_grad():
+        model(batch)
+    handle.remove()
+    (spikes,) = seen
+    assert spikes.shape == (8, 3, 128) and set(spikes.unique().tolist()) <= {0.0, 1.0} and spikes.sum() > 0
+    assert model.project.in_features == 5 * 128  # the spectrum's K H, beside the spikes
+
+
+def test_one_shot_and_spiking_decoders_cost_a_fraction_of_the_lstm():
+    lstm = Student().num_parameters()
+    for kind in ("oneshot", "spiking"):
+        assert student(decoder=DecoderConfig(hidden=80, kind=kind)).num_parameters() < lstm
+
+
+@pytest.mark.parametrize("name", ["FA-SNN", "E_unimodal", "maneuvers_3x3", "no_velocity_anchor",
+                                  "oneshot_basis", "oneshot_spikes", "spiking_decoder"])
 def test_forward_maneuver_is_the_ground_truth_mode_of_forward(name):
     changes = VARIANTS[name]
     assert_forward_maneuver_is_gt_mode(student(**changes).eval(), changes.get("n_lon", 2),

@@ -35,6 +35,8 @@ VARIANTS = {
     "E_unimodal": {"multimodal": False},
     "maneuvers_3x3": {"n_lon": 3},
     "no_velocity_anchor": {"velocity_anchor": False},
+    "oneshot_decoder": {"decoder": DecoderConfig(hidden=16, kind="oneshot", basis=4)},
+    "spiking_decoder": {"decoder": DecoderConfig(hidden=16, kind="spiking")},
 }
 
 
@@ -125,7 +127,8 @@ def test_config_round_trips():
     assert from_dict(TeacherConfig, to_dict(cfg)) == cfg
 
 
-@pytest.mark.parametrize("name", ["full", "E_unimodal", "maneuvers_3x3", "no_velocity_anchor"])
+@pytest.mark.parametrize("name", ["full", "E_unimodal", "maneuvers_3x3", "no_velocity_anchor",
+                                  "oneshot_decoder", "spiking_decoder"])
 def test_forward_maneuver_is_the_ground_truth_mode_of_forward(name):
     changes = VARIANTS[name]
     assert_forward_maneuver_is_gt_mode(small(**changes).eval(), changes.get("n_lon", 2),

@@ -17,10 +17,13 @@ def register(subparsers) -> None:
         help="count operations and estimate energy per sample of a trained run",
         description=(
             "Run the model of a run folder on samples of a prepared split and count, per layer, "
-            "dense MACs, synaptic operations (spikes x fan-out), neuron updates, firing rates and "
-            "FFT operations; price them with energy presets (Horowitz ISSCC 2014 45 nm fp32/fp16/"
-            "int8, Loihi per Davies et al. 2018) as the SNN estimate and the ANN-equivalent. "
-            "Prints a markdown table; --bench adds latency figures."
+            "MACs, effective MACs, synaptic operations (spikes x fan-out), membrane updates, "
+            "activation sparsity, FFT operations and memory traffic (weight and state reads/writes); "
+            "price them with energy presets (Horowitz ISSCC 2014 45 nm fp32/fp16/int8, Loihi per "
+            "Davies et al. 2018) and a memory model (Horowitz's SRAM/DRAM access energies) as the SNN "
+            "estimate and the ANN-equivalent. Prints the model's row, the per-layer table and a "
+            "summary under NeuroBench's metric names, every energy in nJ per sample; --bench adds "
+            "latency figures."
         ),
     )
     p.add_argument("run", metavar="RUN", help="run folder of 'hltp train' (or its checkpoint.pt)")
@@ -43,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from hltp.io import atomic_write_json
     from hltp_energy.latency import benchmark, format_bench
     from hltp_energy.presets import get_preset
-    from hltp_energy.report import EnergyConfig, estimate_energy, markdown_table
+    from hltp_energy.report import EnergyConfig, estimate_energy, layer_table, markdown_table, summary_lines
     from hltp_export.runs import load_run
     from hltp_export.samples import data_batch
 
@@ -69,11 +72,11 @@ def run(args: argparse.Namespace) -> int:
                       threads=timing["threads"])
     else:
         report.update(threads=thread_info())
-    print(markdown_table({loaded.kind: report}, preset=args.table_preset))
+    print(markdown_table({loaded.kind: report}, preset=args.table_preset) + "\n")
+    print(layer_table(report, preset=args.table_preset) + "\n")
     rates = ", ".join(f"{k} {v:.4f}" for k, v in report["firing_rate"].items()) or "none (no spiking layers)"
     print(f"firing rate per layer: {rates}")
-    print("energy per sample (pJ), SNN / ANN-equivalent: " + ", ".join(
-        f"{p} {report['energy_pj'][p]:.4g} / {report['ann_energy_pj'][p]:.4g}" for p in presets))
+    print("\n".join(summary_lines(report)))
     if bench_cfg is not None:
         print(format_bench({loaded.kind: report}))
     if args.json:

@@ -9,10 +9,20 @@ The forecast is the paper's Gaussian mixture
     P(Y | X) = sum_c P(c | X) N(Y | mu_c(X), Sigma_c(X))
 
 with ``P(c | X) = P(lon | X) P(lat | X)`` from two softmax heads and, per
-maneuver ``c`` (one-hot appended to the encoding, as in CS-LSTM), an LSTM
-that emits a bivariate Gaussian ``(mu_x, mu_y, sigma_x, sigma_y, rho)`` for
-each future step. Mode ``m`` is ``(lon, lat) = divmod(m, n_lat)``, the
-ordering of :class:`hltp.models.output.Prediction`.
+maneuver ``c`` (one-hot appended to the encoding, as in CS-LSTM), a
+trajectory decoder that emits a bivariate Gaussian ``(mu_x, mu_y, sigma_x,
+sigma_y, rho)`` for each future step. Mode ``m`` is ``(lon, lat) =
+divmod(m, n_lat)``, the ordering of :class:`hltp.models.output.Prediction`.
+
+``DecoderConfig.kind`` picks the trajectory decoder:
+
+* ``"lstm"`` (the paper's): an LSTM fed ``[enc | code]`` at each of the T_f
+  steps, then ``Linear(D, 5)``;
+* ``"oneshot"``: every step of every mode in one pass, no recurrence
+  (:mod:`hltp.models.decoder_oneshot`; ``basis`` > 0 for a low-rank temporal
+  basis);
+* ``"spiking"``: a recurrent FA-SNN cell read by a leaky integrator, spikes
+  between them (:mod:`hltp.models.decoder_spiking`).
 
 >>> import torch
 >>> dec = MultimodalDecoder(8, DecoderConfig(hidden=16), n_lat=3, n_lon=2, fut_steps=5)
@@ -24,11 +34,14 @@ ordering of :class:`hltp.models.output.Prediction`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.models.decoder_oneshot import OneShotTrajectory
+from hltp.models.decoder_spiking import SpikingTrajectory
 from hltp.models.output import Prediction
 
 # Smallest predicted standard deviation (metres) and largest |correlation|:
@@ -37,9 +50,14 @@ SIGMA_MIN = 1e-3
 RHO_MAX = 0.999
 
 
+DECODER_KINDS = ("lstm", "oneshot", "spiking")
+
+
 @dataclass
 class DecoderConfig:
-    hidden: int = 128  # D, the decoder LSTM hidden size
+    hidden: int = 128  # D: LSTM hidden size, one-shot hidden width, or spiking neurons
+    kind: Literal["lstm", "oneshot", "spiking"] = "lstm"
+    basis: int = 0     # oneshot only: R temporal basis functions, 0 to emit every step directly
 
 
 def gaussian_params(raw: Tensor, drift: Tensor | None = None) -> Tensor:
@@ -87,7 +105,7 @@ def maneuver_codes(n_lat: int, n_lon: int) -> Tensor:
 
 
 class MultimodalDecoder(nn.Module):
-    """Maneuver heads plus a maneuver-conditioned LSTM trajectory decoder."""
+    """Maneuver heads plus a maneuver-conditioned trajectory decoder of ``cfg.kind``."""
 
     def __init__(self, in_features: int, cfg: DecoderConfig, *, n_lat: int = 3, n_lon: int = 2,
                  multimodal: bool = True, fut_steps: int = 25) -> None:
@@ -101,8 +119,19 @@ class MultimodalDecoder(nn.Module):
             self.lat_head = nn.Linear(in_features, n_lat)
             self.lon_head = nn.Linear(in_features, n_lon)
             self.register_buffer("codes", maneuver_codes(n_lat, n_lon), persistent=False)
-        self.lstm = nn.LSTM(in_features + code_width, cfg.hidden, batch_first=True)
-        self.out = nn.Linear(cfg.hidden, 5)
+        self.kind = cfg.kind
+        if cfg.basis and cfg.kind != "oneshot":
+            raise ValueError(f"decoder basis is a oneshot setting; kind {cfg.kind!r} takes basis = 0")
+        if cfg.kind == "lstm":  # attribute names kept: checkpoints store decoder.lstm / decoder.out
+            self.lstm = nn.LSTM(in_features + code_width, cfg.hidden, batch_first=True)
+            self.out = nn.Linear(cfg.hidden, 5)
+        elif cfg.kind == "oneshot":
+            self.trajectory = OneShotTrajectory(in_features, code_width, hidden=cfg.hidden,
+                                                fut_steps=fut_steps, basis=cfg.basis)
+        elif cfg.kind == "spiking":
+            self.trajectory = SpikingTrajectory(in_features, code_width, hidden=cfg.hidden, fut_steps=fut_steps)
+        else:
+            raise ValueError(f"decoder kind must be one of {DECODER_KINDS}, got {cfg.kind!r}")
 
     def forward(self, enc: Tensor, aux: dict[str, Tensor] | None = None,
                 drift: Tensor | None = None) -> Prediction:
@@ -112,11 +141,10 @@ class MultimodalDecoder(nn.Module):
         :func:`gaussian_params`); ``aux`` is passed through to the prediction.
         """
         if not self.multimodal:
-            return Prediction(self.decode(enc[:, None], drift), None, None, aux if aux is not None else {})
+            return Prediction(self.decode(enc, None, drift), None, None, aux if aux is not None else {})
         lat_prob, lon_prob = self.maneuver_probs(enc)
-        b, m = enc.shape[0], self.codes.shape[0]
-        x = torch.cat([enc[:, None].expand(b, m, -1), self.codes[None].expand(b, m, -1)], dim=-1)  # (B, M, F + K)
-        return Prediction(self.decode(x, drift), lat_prob, lon_prob, aux if aux is not None else {})
+        return Prediction(self.decode(enc, self.codes[None], drift), lat_prob, lon_prob,
+                          aux if aux is not None else {})
 
     def forward_maneuver(self, enc: Tensor, lat: Tensor, lon: Tensor, aux: dict[str, Tensor] | None = None,
                          drift: Tensor | None = None) -> Prediction:
@@ -129,19 +157,33 @@ class MultimodalDecoder(nn.Module):
         if not self.multimodal:
             return self(enc, aux, drift)
         lat_prob, lon_prob = self.maneuver_probs(enc)
-        n_lat = lat_prob.shape[1]
-        x = torch.cat([enc, self.codes[lon * n_lat + lat]], dim=-1)[:, None]  # (B, 1, F + K)
-        return Prediction(self.decode(x, drift), lat_prob, lon_prob, aux if aux is not None else {})
+        codes = self.codes[lon * lat_prob.shape[1] + lat][:, None]  # (B, 1, K)
+        return Prediction(self.decode(enc, codes, drift), lat_prob, lon_prob, aux if aux is not None else {})
 
     def maneuver_probs(self, enc: Tensor) -> tuple[Tensor, Tensor]:
         """(P(lat) (B, n_lat), P(lon) (B, n_lon)) of ``enc`` (B, F)."""
         return torch.softmax(self.lat_head(enc), dim=-1), torch.softmax(self.lon_head(enc), dim=-1)
 
-    def decode(self, x: Tensor, drift: Tensor | None) -> Tensor:
-        """(B, M, T_f, 5) Gaussian parameters of the modes ``x`` (B, M, F + K)."""
-        b, m, _ = x.shape
-        steps = x.reshape(b * m, 1, -1).expand(-1, self.fut_steps, -1)  # (B * M, T_f, F + K)
-        h, _ = self.lstm(steps)  # (B * M, T_f, D)
-        raw = self.out(h).view(b, m, self.fut_steps, 5)  # (B, M, T_f, 5)
+    def decode(self, enc: Tensor, codes: Tensor | None, drift: Tensor | None) -> Tensor:
+        """(B, M', T_f, 5) Gaussian parameters of ``enc`` (B, F) under maneuver ``codes``.
+
+        ``codes`` (B or 1, M', K) one-hot, or None for one unconditioned mode.
+        """
+        if self.kind == "lstm":
+            raw = self.decode_lstm(enc, codes)
+        else:
+            raw = self.trajectory(enc, codes)  # (B, M', T_f, 5)
         drift = None if drift is None else drift[:, None]  # (B, 1, 2), shared by the modes
         return gaussian_params(raw, drift)
+
+    def decode_lstm(self, enc: Tensor, codes: Tensor | None) -> Tensor:
+        """(B, M', T_f, 5) raw outputs of the LSTM fed ``[enc | code]`` at every step."""
+        b = enc.shape[0]
+        x = enc[:, None]  # (B, 1, F)
+        if codes is not None:
+            m = codes.shape[1]
+            x = torch.cat([x.expand(b, m, -1), codes.expand(b, m, -1)], dim=-1)  # (B, M', F + K)
+        m = x.shape[1]
+        steps = x.reshape(b * m, 1, -1).expand(-1, self.fut_steps, -1)  # (B * M', T_f, F + K)
+        h, _ = self.lstm(steps)  # (B * M', T_f, D)
+        return self.out(h).view(b, m, self.fut_steps, 5)  # (B, M', T_f, 5)

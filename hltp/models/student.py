@@ -8,9 +8,19 @@ future steps.
     S~ = H * S (B, A, T, 4) -> (T, B, F) --snn--> features (B, H (2 + K)) --project--> (B, E)
         --decoder--> Prediction
 
-The spiking layer is :class:`fasnn.FASNN`; its features are the spike rate,
-the last pre-firing voltage and the voltage spectrum (see
-``fasnn.FASNNOutput.features``). Switches: ``visual_pooling`` (ablation A),
+The spiking layer is :class:`fasnn.FASNN`. ``readout`` says what leaves it:
+
+* ``"features"`` (the paper's reading, default): the spike rate, the last
+  pre-firing voltage and the voltage spectrum (``fasnn.FASNNOutput.features``),
+  projected densely to E;
+* ``"spikes"``: the spike train drives a synapse step by step, a
+  :class:`fasnn.LeakyReadout` (H -> E) whose last voltage is the spike part of
+  the encoding (synaptic operations, no multiplies); the spectrum W stays
+  beside it through its own dense projection (K H -> E):
+  ``enc = act(v_T + P spec)``.
+
+``decoder.kind`` picks the trajectory decoder (``lstm``, ``oneshot``,
+``spiking``; :mod:`hltp.models.decoder`). Switches: ``visual_pooling`` (ablation A),
 ``neuron="recurrent"`` (ablation D: a GRU of similar size in place of the
 spiking layer), ``adaptive_threshold`` / ``fourier`` (SNN, A-SNN, F-SNN,
 FA-SNN), ``multimodal`` (ablation E), ``n_lat`` / ``n_lon`` (3 x 2 or 3 x 3);
@@ -48,6 +58,7 @@ class StudentConfig:
     n_lon: int = 2
     visual_pooling: bool = True                      # ablation A when False
     neuron: Literal["fasnn", "recurrent"] = "fasnn"  # ablation D: "recurrent"
+    readout: Literal["features", "spikes"] = "features"  # what leaves the FA-SNN (see module docstring)
     adaptive_threshold: bool = True                  # SNN / A-SNN / F-SNN / FA-SNN
     fourier: bool = True
     spectrum: Literal["paper", "power"] = "paper"
@@ -70,17 +81,27 @@ class Student(nn.Module):
         super().__init__()
         self.cfg = cfg = cfg if cfg is not None else StudentConfig()
         in_features = AGENTS * VISUAL_FEATURES
+        if cfg.readout not in ("features", "spikes"):
+            raise ValueError(f"student readout must be 'features' or 'spikes', got {cfg.readout!r}")
         if cfg.neuron == "fasnn":
             self.snn = fasnn.FASNN(in_features, cfg.hidden, adaptive_threshold=cfg.adaptive_threshold,
                                    fourier=cfg.fourier, spectrum=cfg.spectrum,
                                    window=cfg.hist_steps if cfg.fourier else None)
             width = self.snn.feature_size(cfg.hist_steps)
         elif cfg.neuron == "recurrent":
+            if cfg.readout == "spikes":
+                raise ValueError("readout = 'spikes' needs the spiking student (neuron = 'fasnn')")
             self.rnn = nn.GRU(in_features, cfg.recurrent_hidden)
             width = cfg.recurrent_hidden
         else:
             raise ValueError(f"student neuron must be 'fasnn' or 'recurrent', got {cfg.neuron!r}")
-        self.project = nn.Linear(width, cfg.encoding)
+        if cfg.readout == "spikes":
+            # The integrator's memory spans the window (beta = exp(-1 / T) at the start), learned.
+            self.spike_readout = fasnn.LeakyReadout(cfg.hidden, cfg.encoding, eta=float(cfg.hist_steps),
+                                                    learn_beta=True)
+            width = self.snn.feature_size(cfg.hist_steps) - 2 * cfg.hidden  # the spectrum's K H, or 0
+        if width:
+            self.project = nn.Linear(width, cfg.encoding)
         self.decoder = MultimodalDecoder(cfg.encoding, cfg.decoder, n_lat=cfg.n_lat, n_lon=cfg.n_lon,
                                          multimodal=cfg.multimodal, fut_steps=cfg.fut_steps)
 
@@ -97,12 +118,16 @@ class Student(nn.Module):
                                use_weight=self.cfg.visual_pooling)  # (B, A, T, 4)
         b, a, t, f = visual.shape
         seq = visual.permute(2, 0, 1, 3).reshape(t, b, a * f)  # (T, B, F)
-        if self.cfg.neuron == "fasnn":
-            features = self.snn(seq).features()  # (B, H (2 + K))
-        else:
+        if self.cfg.neuron == "recurrent":
             _, last = self.rnn(seq)  # (1, B, H_r)
-            features = last[0]  # (B, H_r)
-        return F.leaky_relu(self.project(features), ENCODING_SLOPE)  # (B, E)
+            return F.leaky_relu(self.project(last[0]), ENCODING_SLOPE)  # (B, E)
+        out = self.snn(seq)
+        if self.cfg.readout == "features":
+            return F.leaky_relu(self.project(out.features()), ENCODING_SLOPE)  # (B, E)
+        enc = self.spike_readout(out.spikes)[-1]  # (B, E): the spike train's synapse, integrated
+        if out.spectrum is not None:
+            enc = enc + self.project(out.spectrum_features())  # (B, E)
+        return F.leaky_relu(enc, ENCODING_SLOPE)  # (B, E)
 
     def forward(self, batch: TrajBatch) -> Prediction:
         drift = last_step(batch.hist) if self.cfg.velocity_anchor else None  # (B, 2)
