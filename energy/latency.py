@@ -45,6 +45,7 @@ class Timing:
     median_s: float
     p25_s: float
     p75_s: float
+    p99_s: float
     min_s: float
     max_s: float
     repeats: int
@@ -61,7 +62,7 @@ def time_calls(fn: Callable[[], Any], *, warmup: int, repeats: int) -> Timing:
         times.append(time.perf_counter() - start)
     t = np.asarray(times)
     return Timing(float(np.median(t)), float(np.percentile(t, 25)), float(np.percentile(t, 75)),
-                  float(t.min()), float(t.max()), repeats)
+                  float(np.percentile(t, 99)), float(t.min()), float(t.max()), repeats)
 
 
 def _latency_ms(t: Timing) -> dict[str, float]:

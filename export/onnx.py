@@ -352,7 +352,7 @@ def verify_streaming(student: nn.Module, path: str | Path, batch: TrajBatch, *, 
         got = dict(zip(out_names, session.run(None, feed)))
         spikes.append(got["spike"])
         state = {k: got[f"{k}_next"] for k in state}
-    (neuron,) = flat.neurons
+    neuron = "snn.neuron"  # the FA-SNN's; a spiking decoder's neurons run inside each step
     _compare_spikes(report, "spike", np.stack(spikes), want[f"spikes.{neuron}"], want[f"v_margin.{neuron}"])
     for name in HEAD_NAMES:
         if name in want:

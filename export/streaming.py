@@ -17,9 +17,17 @@ v             (B, H)         membrane voltage after the last reset
 dft_re        (K, B, H)      running DFT sums of the pre-firing voltage, real part
 dft_im        (K, B, H)      the same, imaginary part
 step          ()             position in the window, 0 .. T - 1 (float)
-spike_count   (B, H)         spikes emitted so far in the window
+spike_count   (B, H)         spikes emitted so far in the window (``readout = "features"``)
+readout_v     (B, E)         the spike readout's integrator voltage (``readout = "spikes"``)
 prev_pos      (B, 2)         the target's position at the previous step (metres)
 ============  =============  ===========================================================
+
+With ``readout = "spikes"`` each step's spikes drive the student's
+``spike_readout`` synapse at once (its leaky integrator carries ``readout_v``),
+as in the sequence model; the spectrum part of the encoding is taken from the
+running DFT sums, as with ``features``. Any ``decoder.kind`` streams: the
+decoder runs on each step's encoding (a spiking decoder unrolls its T_f
+steps inside the graph, starting from rest every call).
 
 Outputs: ``traj`` (B, M, T_f, 5), ``lat_prob`` (B, n_lat), ``lon_prob``
 (B, n_lon), ``spike`` (B, H) this step's spikes, then the next state under the
@@ -57,7 +65,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from fasnn.fourier import DFTState
-from fasnn.functional import NeuronState
+from fasnn.functional import IntegratorState, NeuronState
 from fasnn.layer import FASNNState
 from hltp.errors import UserError
 from hltp.models.student import ENCODING_SLOPE
@@ -75,8 +83,9 @@ def state_names(student: nn.Module) -> list[str]:
     """Names of the state tensors, in graph order."""
     _check_streamable(student)
     dft = ["dft_re", "dft_im", "step"] if student.snn.fourier else []
+    readout = "readout_v" if student.cfg.readout == "spikes" else "spike_count"
     anchor = ["prev_pos"] if student.cfg.velocity_anchor else []
-    return ["v", *dft, "spike_count", *anchor]
+    return ["v", *dft, readout, *anchor]
 
 
 def init_state(student: nn.Module, batch_size: int) -> dict[str, Tensor]:
@@ -86,7 +95,10 @@ def init_state(student: nn.Module, batch_size: int) -> dict[str, Tensor]:
     out = {"v": state.neuron.v}
     if state.dft is not None:
         out.update(dft_re=state.dft.re, dft_im=state.dft.im, step=state.dft.step)
-    out["spike_count"] = torch.zeros_like(state.neuron.v)
+    if student.cfg.readout == "spikes":
+        out["readout_v"] = student.spike_readout.init_state(batch_size).v
+    else:
+        out["spike_count"] = torch.zeros_like(state.neuron.v)
     if student.cfg.velocity_anchor:
         out["prev_pos"] = state.neuron.v.new_zeros(batch_size, 2)
     return out
@@ -118,13 +130,19 @@ class StudentStep(nn.Module):
         x_t = pooled.flatten(1)  # (B, A * 4), agent-major as in the sequence path
         dft = DFTState(named["dft_re"], named["dft_im"], named["step"]) if snn.fourier else None
         spike, v_pre, nxt = snn.step(x_t, FASNNState(NeuronState(named["v"]), dft))
-        spike_count = named["spike_count"] + spike
-        # The features of fasnn.FASNNOutput.features, from the running state.
-        parts = [spike_count / self.window, v_pre]  # (B, H) each
+        spec = None
         if snn.fourier:
-            spec = (snn.spectrum(nxt) / self.window**2).permute(1, 0, 2)  # (B, K, H)
-            parts.append(spec.flatten(1))  # (B, K * H)
-        enc = F.leaky_relu(student.project(torch.cat(parts, dim=1)), ENCODING_SLOPE)  # (B, E)
+            spec = (snn.spectrum(nxt) / self.window**2).permute(1, 0, 2).flatten(1)  # (B, K * H)
+        if student.cfg.readout == "spikes":
+            readout_v, _ = student.spike_readout.step(spike, IntegratorState(named["readout_v"]))  # (B, E)
+            enc = readout_v if spec is None else readout_v + student.project(spec)
+            carried = readout_v.clone()  # the integrator's next state, its own output
+        else:
+            carried = named["spike_count"] + spike
+            # The features of fasnn.FASNNOutput.features, from the running state.
+            parts = [carried / self.window, v_pre] + ([] if spec is None else [spec])  # (B, H) ... (B, K * H)
+            enc = student.project(torch.cat(parts, dim=1))
+        enc = F.leaky_relu(enc, ENCODING_SLOPE)  # (B, E)
         pos = visual_t[:, 0, :2]  # (B, 2), == hist[:, t] (agent 0's S)
         drift = pos - named["prev_pos"] if student.cfg.velocity_anchor else None  # (B, 2)
         pred = student.decoder(enc, drift=drift)
@@ -132,7 +150,7 @@ class StudentStep(nn.Module):
         next_state = [nxt.neuron.v]
         if snn.fourier:
             next_state += [nxt.dft.re, nxt.dft.im, nxt.dft.step]
-        next_state.append(spike_count)
+        next_state.append(carried)
         if student.cfg.velocity_anchor:
             next_state.append(pos.clone())  # a fresh output, not an alias of the input
         return (*heads, spike, *next_state)
