@@ -55,22 +55,31 @@ def _numpy(t: torch.Tensor) -> np.ndarray:
     return t.detach().cpu().numpy().copy()
 
 
+def lif_node(neuron, extra: dict[str, Any] | None = None) -> Any:
+    """The NIR LIF of a ``fasnn.AdaptiveLeaky`` (Euler convention, soft reset and fasnn's own
+    parameters in the metadata, plus ``extra``)."""
+    import nir
+
+    h = neuron.size
+    beta = float(neuron.beta)
+    tau = np.full(h, neuron.dt / (1.0 - beta), dtype=np.float32)
+    meta = {
+        RESET_KEY: SUBTRACT, "eta": neuron.eta, "dt": neuron.dt, "beta": beta,
+        "adaptive_threshold": bool(neuron.adaptive_threshold), "min_threshold": neuron.min_threshold,
+        "w_g": neuron.spike_grad.w_g, "s": neuron.spike_grad.s, **(extra or {}),
+    }
+    return nir.LIF(tau=tau, r=tau / np.float32(neuron.dt), v_leak=np.full(h, float(neuron.rest), dtype=np.float32),
+                   v_threshold=_numpy(neuron.threshold), v_reset=np.zeros(h, dtype=np.float32), metadata=meta)
+
+
 def to_nir(layer) -> Any:
     """The NIR graph of one ``fasnn.FASNN`` layer (weights as float32 arrays)."""
     import nir
 
-    neuron = layer.neuron
     h = layer.hidden_features
-    beta = float(neuron.beta)
-    tau = np.full(h, neuron.dt / (1.0 - beta), dtype=np.float32)
     bias = layer.synapse.bias
-    meta = {
-        RESET_KEY: SUBTRACT, "eta": neuron.eta, "dt": neuron.dt, "beta": beta,
-        "adaptive_threshold": bool(neuron.adaptive_threshold), "min_threshold": neuron.min_threshold,
-        "w_g": neuron.spike_grad.w_g, "s": neuron.spike_grad.s,
-        "fourier": bool(layer.fourier), "spectrum": layer.spectrum_kind,
-        "window": -1 if layer.window is None else int(layer.window),
-    }
+    meta = {"fourier": bool(layer.fourier), "spectrum": layer.spectrum_kind,
+            "window": -1 if layer.window is None else int(layer.window)}
     nodes = {
         "input": nir.Input(input_type={"input": np.array([layer.in_features])}),
         "synapse": nir.Affine(
@@ -78,12 +87,7 @@ def to_nir(layer) -> Any:
             bias=_numpy(bias) if bias is not None else np.zeros(h, dtype=np.float32),
             metadata={"has_bias": bias is not None},
         ),
-        "neuron": nir.LIF(
-            tau=tau, r=tau / np.float32(neuron.dt),
-            v_leak=np.full(h, float(neuron.rest), dtype=np.float32),
-            v_threshold=_numpy(neuron.threshold), v_reset=np.zeros(h, dtype=np.float32),
-            metadata=meta,
-        ),
+        "neuron": lif_node(layer.neuron, meta),
         "output": nir.Output(output_type={"output": np.array([h])}),
     }
     edges = [("input", "synapse"), ("synapse", "neuron"), ("neuron", "output")]

@@ -77,3 +77,31 @@ def test_cli_refuses_a_model_without_fasnn_layer(tmp_path: Path, capsys) -> None
     assert export_main(["nir", str(run), "--out", str(tmp_path / "c.nir")]) == 2
     assert "one fasnn.FASNN layer; CSLSTM has 0" in capsys.readouterr().err
     assert not (tmp_path / "c.nir").exists()
+
+
+def test_cli_exports_a_spiking_decoder(tmp_path: Path, capsys) -> None:
+    cfg = StudentConfig(hidden=12, encoding=8, readout="spikes", decoder=DecoderConfig(hidden=8, kind="spiking"))
+    torch.manual_seed(0)
+    run = tmp_path / "run"
+    run.mkdir()
+    save_checkpoint(run / "checkpoint.pt", {"kind": "student", "config": {"model": to_dict(cfg)},
+                                            "model": Student(cfg).state_dict()})
+    out = tmp_path / "dec.nir"
+    assert export_main(["nir", str(run), "--out", str(tmp_path / "s.nir"), "--decoder-out", str(out)]) == 0
+    assert "spiking decoder, 8 recurrent LIF neurons, 25 steps; round trip: identical outputs" in \
+        capsys.readouterr().out
+    graph = nir.read(str(out))
+    assert type(graph.nodes["integrator"]).__name__ == "LI"
+    assert ("recurrent", "neuron") in graph.edges and graph.nodes["synapse"].weight.shape == (8, 8 + 5)
+
+
+def test_decoder_out_refused_without_a_spiking_decoder(tmp_path: Path, capsys) -> None:
+    cfg = StudentConfig(hidden=12, encoding=8, decoder=DecoderConfig(hidden=8))
+    run = tmp_path / "run"
+    run.mkdir()
+    save_checkpoint(run / "checkpoint.pt", {"kind": "student", "config": {"model": to_dict(cfg)},
+                                            "model": Student(cfg).state_dict()})
+    assert export_main(["nir", str(run), "--out", str(tmp_path / "s.nir"), "--decoder-out",
+                        str(tmp_path / "d.nir")]) == 2
+    assert "no spiking decoder" in capsys.readouterr().err
+    assert not (tmp_path / "s.nir").exists()
