@@ -32,8 +32,7 @@ import statistics
 import time
 from pathlib import Path
 
-import torch
-
+from hltp.checkpoint import load_checkpoint
 from hltp.evaluate import EvalConfig, evaluate_run
 from hltp.io import atomic_write_json, atomic_write_text
 from hltp.runs import TrainRequest, train
@@ -65,8 +64,7 @@ def folder(out: Path, variant: str, seed: int) -> Path:
 def finished(run: Path) -> bool:
     if not (run / "checkpoint.pt").exists():
         return False
-    ckpt = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=False)
-    return bool(ckpt.get("finished"))
+    return bool(load_checkpoint(run).get("finished"))
 
 
 def train_variant(out: Path, variant: str, seed: int, args) -> None:
@@ -79,8 +77,8 @@ def train_variant(out: Path, variant: str, seed: int, args) -> None:
                  f"objective.kdm.teacher_cache_dir={out / 'teacher_cache'}", *VARIANTS[variant]]
     start = time.perf_counter()
     train(TrainRequest(kind="student", data=str(out / "data"), out=str(run), overrides=overrides,
-                       teacher=str(out / "teacher"), epochs=args.epochs, batch_size=args.batch_size,
-                       seed=seed, resume=(run / "checkpoint.pt").exists()))
+                       teacher=str(args.teacher or out / "teacher"), epochs=args.epochs,
+                       batch_size=args.batch_size, seed=seed, resume=(run / "checkpoint.pt").exists()))
     print(f"{run}: trained in {time.perf_counter() - start:.0f} s")
 
 
@@ -91,7 +89,7 @@ def measure(run: Path, data: Path, bench: BenchConfig) -> dict:
     batch = data_batch(data, 256, split="test")
     energy = estimate_energy(model, batch, EnergyConfig(presets=PRESETS))
     timing = benchmark(model, batch, bench) if bench is not None else None
-    recipe = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=False)["config"]["train"]
+    recipe = load_checkpoint(run)["config"]["train"]
     return {"rmse_m": report["rmse_m"], "rmse_avg_m": report["rmse_avg_m"], "test_samples": report["samples"],
             "energy": energy, "timing": timing, "load": os.getloadavg(), "recipe": recipe}
 
@@ -169,6 +167,7 @@ def targets(rows: dict[str, dict], teacher: dict | None) -> list[str]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="runs/us101", help="folder with data/ and teacher/ of acceptance_us101.py")
+    p.add_argument("--teacher", default=None, help="teacher run folder (default: OUT/teacher)")
     p.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--seeds", nargs="*", type=int, default=[0, 1])
     p.add_argument("--train", action=argparse.BooleanOptionalAction, default=False,
@@ -199,8 +198,9 @@ def main() -> None:
     if BASELINE not in measured:
         raise SystemExit(f"no finished {BASELINE} run under {out / 'efficiency'}; train first (--train)")
     teacher = None
-    if finished(out / "teacher"):
-        t = measure(out / "teacher", data, None)
+    teacher_run = Path(args.teacher or out / "teacher")
+    if finished(teacher_run):
+        t = measure(teacher_run, data, None)
         teacher = summarise("teacher", [t])
     summaries = {k: v["summary"] for k, v in measured.items()}
     text = table(list(summaries.values()), teacher)
