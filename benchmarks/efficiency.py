@@ -27,6 +27,7 @@ records the load average next to them.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import time
@@ -82,9 +83,10 @@ def train_variant(out: Path, variant: str, seed: int, args) -> None:
     print(f"{run}: trained in {time.perf_counter() - start:.0f} s")
 
 
-def measure(run: Path, data: Path, bench: BenchConfig) -> dict:
-    """RMSE on the whole test split, energy on 256 test samples, onnxruntime timings."""
-    report = evaluate_run(run, data, EvalConfig())
+def measure(run: Path, data: Path, bench: BenchConfig | None, *, score: bool = True) -> dict:
+    """RMSE on the whole test split (``score``), energy on 256 test samples, onnxruntime timings."""
+    report = evaluate_run(run, data, EvalConfig()) if score else {"rmse_m": None, "rmse_avg_m": None,
+                                                                   "samples": None}
     model = load_run(run).model
     batch = data_batch(data, 256, split="test")
     energy = estimate_energy(model, batch, EnergyConfig(presets=PRESETS))
@@ -101,9 +103,10 @@ def _mean(xs):
 def summarise(variant: str, rows: list[dict]) -> dict:
     """Mean over seeds of the RMSEs, the seed spread (max - min) at 5 s; energy and timings of seed 0."""
     e, t = rows[0]["energy"], rows[0]["timing"]
-    rmse = [_mean([r["rmse_m"][h] for r in rows]) for h in range(5)]
-    out = {"variant": variant, "seeds": len(rows), "rmse_m": rmse,
-           "rmse_5s_spread": max(r["rmse_m"][4] for r in rows) - min(r["rmse_m"][4] for r in rows),
+    scored = [r for r in rows if r["rmse_m"] is not None]
+    rmse = [_mean([r["rmse_m"][h] for r in scored]) for h in range(5)] if scored else None
+    spread = max(r["rmse_m"][4] for r in scored) - min(r["rmse_m"][4] for r in scored) if scored else 0.0
+    out = {"variant": variant, "seeds": len(rows), "rmse_m": rmse, "rmse_5s_spread": spread,
            "params": e["params"], "macs": e["macs_per_sample"], "sops": e["sops_per_sample"],
            "firing_rate": e["firing_rate"], "energy_pj": e["energy_pj"], "ann_energy_pj": e["ann_energy_pj"],
            "total_energy_pj": e["total_energy_pj"], "ann_total_energy_pj": e["ann_total_energy_pj"]}
@@ -126,9 +129,10 @@ def table(rows: list[dict], teacher: dict | None) -> str:
     for r in ([teacher] if teacher else []) + rows:
         timing = (f"{r['p50_ms']:.3f} / {r['p99_ms']:.3f}", f"{r['throughput']:,.0f}") if "p50_ms" in r \
             else ("-", "-")
-        cells = [r["variant"], str(r["seeds"]), f"{r['params']:,}", *(f"{v:.3f}" for v in r["rmse_m"][:4]),
-                 f"{r['rmse_m'][4]:.3f} (±{r['rmse_5s_spread'] / 2:.3f})", f"{r['macs'] / 1e6:.3g} M",
-                 f"{r['sops'] / 1e3:.3g} K", *(_uj(r["energy_pj"][p]) for p in PRESETS),
+        rmse = ([f"{v:.3f}" for v in r["rmse_m"][:4]] + [f"{r['rmse_m'][4]:.3f} (±{r['rmse_5s_spread'] / 2:.3f})"]
+                if r["rmse_m"] else ["-"] * 5)
+        cells = [r["variant"], str(r["seeds"]), f"{r['params']:,}", *rmse, f"{r['macs'] / 1e6:.3g} M",
+                 f"{r['sops']:,.0f}", *(_uj(r["energy_pj"][p]) for p in PRESETS),
                  *(_uj(r["total_energy_pj"][p]) for p in PRESETS), _uj(r["ann_energy_pj"]["loihi"]), *timing]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -200,8 +204,10 @@ def main() -> None:
     teacher = None
     teacher_run = Path(args.teacher or out / "teacher")
     if finished(teacher_run):
-        t = measure(teacher_run, data, None)
-        teacher = summarise("teacher", [t])
+        teacher = summarise("teacher", [measure(teacher_run, data, None, score=False)])
+        scored = out / "acceptance_partial.json"  # acceptance_us101.py scored the same test split
+        rows = json.loads(scored.read_text()) if scored.exists() else []
+        teacher["rmse_m"] = next((r["rmse_m"] for r in rows if r.get("name") == "teacher"), None)
     summaries = {k: v["summary"] for k, v in measured.items()}
     text = table(list(summaries.values()), teacher)
     checks = targets(summaries, teacher)
