@@ -47,6 +47,8 @@ def test_energy_report_keys_and_arithmetic(student_run, tmp_path: Path, capsys) 
                  "--threads", "1"]) == 0
     printed = capsys.readouterr().out
     assert printed.startswith("| Model | Params (K) |")
+    assert "| Layer | Module | Size | MACs |" in printed and "| snn.synapse | Linear | 160->12 |" in printed
+    assert "Weight reads" in printed and "State R/W" in printed and "NeuroBench (per sample)" in printed
     r = json.loads(out.read_text())
     assert r["threads"]["torch"] == 1
     for key in ("params", "macs_per_sample", "sops_per_sample", "energy_pj", "ann_energy_pj", "firing_rate"):
@@ -61,6 +63,11 @@ def test_energy_report_keys_and_arithmetic(student_run, tmp_path: Path, capsys) 
             + fft * 0.4 * 3.7 + fft * 0.6 * 0.9)
     assert r["energy_pj"]["fp32"] == pytest.approx(want, rel=1e-4)
     assert r["ann_energy_pj"]["fp32"] >= r["energy_pj"]["fp32"]
+    # Memory under its own keys, compute-only keys unchanged: total = compute + memory.
+    for p in ("fp32", "int8", "loihi"):
+        assert r["total_energy_pj"][p] == pytest.approx(r["energy_pj"][p] + r["memory_energy_pj"][p], rel=1e-5)
+    assert r["weight_reads_per_sample"] == pytest.approx(r["macs_per_sample"] + r["sops_per_sample"])
+    assert r["neurobench"]["membrane_updates"] == r["neuron_updates_per_sample"]
 
 
 def test_energy_user_errors(student_run, tmp_path: Path, capsys) -> None:

@@ -13,7 +13,7 @@ README = Path(__file__).resolve().parents[1] / "fasnn" / "README.md"
 def test_readme_examples_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("onnxscript")
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert len(blocks) == 3
+    assert len(blocks) == 4
     monkeypatch.chdir(tmp_path)  # the export example writes step.onnx here
     scope: dict = {}
     for block in blocks:
@@ -23,3 +23,6 @@ def test_readme_examples_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
     assert tuple(scope["out"].features().shape) == (32, 448)  # 64 * (2 + 5)
     assert tuple(scope["spectrum"].shape) == (5, 32, 64)
     assert (tmp_path / "step.onnx").stat().st_size > 0
+    assert tuple(scope["held"].spikes.shape) == (25, 32, 64)
+    assert tuple(scope["y"].shape) == (25, 32, 5)
+    assert tuple(scope["spike"].shape) == (32, 64)
