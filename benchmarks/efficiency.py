@@ -79,7 +79,8 @@ def train_variant(out: Path, variant: str, seed: int, args) -> None:
     start = time.perf_counter()
     train(TrainRequest(kind="student", data=str(out / "data"), out=str(run), overrides=overrides,
                        teacher=str(args.teacher or out / "teacher"), epochs=args.epochs,
-                       batch_size=args.batch_size, seed=seed, resume=(run / "checkpoint.pt").exists()))
+                       batch_size=args.batch_size, seed=seed, threads=args.train_threads,
+                       resume=(run / "checkpoint.pt").exists()))
     print(f"{run}: trained in {time.perf_counter() - start:.0f} s")
 
 
@@ -182,6 +183,7 @@ def main() -> None:
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--threads", type=int, default=2, help="torch and onnxruntime threads for the timings")
+    p.add_argument("--train-threads", type=int, default=1, help="torch threads of each training")
     p.add_argument("--bench", action=argparse.BooleanOptionalAction, default=True, help="time onnxruntime")
     args = p.parse_args()
 
