@@ -183,7 +183,9 @@ def _si(x: float) -> str:
 
 
 def _nj(pj: float) -> str:
-    return f"{pj / 1e3:.3g}"
+    """Picojoules as nanojoules: 3 significant digits, whole numbers with separators from 1,000."""
+    nj = pj / 1e3
+    return f"{nj:,.0f}" if abs(nj) >= 1e3 else f"{nj:.3g}"
 
 
 def markdown_table(rows: dict[str, dict[str, Any]], preset: str = "fp32") -> str:
@@ -232,7 +234,8 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
     nb = report["neurobench"]
     sparsity = "-" if nb["activation_sparsity"] is None else f"{nb['activation_sparsity']:.4f}"
     lines = [
-        f"model size: {report['params']:,} parameters (layer sizes in the table above)",
+        f"model size: {report['params']:,} parameters; layer sizes: "
+        + (", ".join(f"{name} {c['size']}" for name, c in report["layers"].items() if c["size"]) or "-"),
         f"NeuroBench (per sample): effective MACs {_si(nb['effective_macs'])}, effective ACs "
         f"{_si(nb['effective_acs'])}, synaptic operations (dense) {_si(nb['synaptic_operations'])}, "
         f"activation sparsity {sparsity}, membrane updates {_si(nb['membrane_updates'])}",
