@@ -19,7 +19,9 @@ import numpy as np
 import torch
 from torch import nn
 from hltp.data.batch import TrajBatch
+from hltp.distributed import resolve_device
 from hltp.metrics import TrajectoryMetrics
+from hltp.precision import autocast
 from hltp.progress import progress as progress_bar
 from hltp.models.summary import count_parameters
 
@@ -35,6 +37,7 @@ class EvalConfig:
     half_history: bool = False
     batch_size: int = 1024
     device: str = "cpu"
+    precision: str = "fp32"  # or bf16: the forward under autocast (hltp.precision)
     progress: bool = True
     max_samples: int = 0  # score a seeded random subset of this size (0 = the whole split)
     seed: int = 0
@@ -63,13 +66,15 @@ def iter_batches(samples, batch_size: int, indices: np.ndarray | None = None) ->
         yield samples.batch(indices[start:start + batch_size])
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def evaluate(model: nn.Module, samples, *, batch_size: int = 1024, device: str | torch.device = "cpu",
              transform: Callable[[TrajBatch], TrajBatch] | None = None,
-             indices: np.ndarray | None = None, progress: bool = False) -> TrajectoryMetrics:
+             indices: np.ndarray | None = None, progress: bool = False,
+             precision: str = "fp32") -> TrajectoryMetrics:
     """Accumulate :class:`TrajectoryMetrics` of ``model`` over ``samples`` (a SampleSet).
 
-    The model is put in eval mode and restored to its previous mode afterwards.
+    The model is put in eval mode and restored to its previous mode afterwards. It runs
+    under ``inference_mode`` (no autograd bookkeeping at all), at ``precision``.
     """
     was_training = model.training
     model.eval()
@@ -81,7 +86,8 @@ def evaluate(model: nn.Module, samples, *, batch_size: int = 1024, device: str |
             if metrics is None:
                 metrics = TrajectoryMetrics(fut_len=batch.fut_len)
             x = transform(batch) if transform else batch
-            pred = model(x.to(device))
+            with autocast(device, precision):
+                pred = model(x.to(device))
             metrics.update(pred, batch.fut, batch.fut_mask, batch.lat, batch.lon)
             bar.update(len(batch))
     finally:
@@ -163,9 +169,10 @@ def evaluate_model(model: nn.Module, name: str, data_dir, cfg: EvalConfig, *,
     """Evaluate ``model`` on ``cfg.split`` of the dataset in ``data_dir``; the JSON report."""
     from hltp.data.loader import subsample
 
+    device = resolve_device(cfg.device)  # first: no GPU is a clear error before any work
     manifest, samples = open_split(data_dir, cfg.split)
-    model = model.to(cfg.device)
-    metrics = evaluate(model, samples, batch_size=cfg.batch_size, device=cfg.device,
+    model = model.to(device)
+    metrics = evaluate(model, samples, batch_size=cfg.batch_size, device=device, precision=cfg.precision,
                        transform=input_transform(cfg.missing_s, cfg.half_history),
                        indices=subsample(len(samples), cfg.max_samples, cfg.seed),
                        progress=cfg.progress)
@@ -173,6 +180,7 @@ def evaluate_model(model: nn.Module, name: str, data_dir, cfg: EvalConfig, *,
                           params=count_parameters(model), multimodal=multimodal,
                           missing_s=cfg.missing_s, half_history=cfg.half_history)
     report["split_samples"] = len(samples)
+    report["device"], report["precision"] = str(device), cfg.precision
     return report
 
 

@@ -20,6 +20,7 @@ from hltp import checkpoint as ck
 from hltp.config import from_dict, to_dict
 from hltp.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
+from hltp.precision import check_precision
 from hltp.run_config import (RunConfig, check_data_fits, resolve_section, resolve_train_config, run_relative,
                               stored_path)
 from hltp.teacher_cache import taught_split, teacher_hash
@@ -77,6 +78,7 @@ class TrainRequest:
     resume: bool = False
     progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
     threads: int | None = None  # torch threads (hltp.threads.apply_threads); None: as they are
+    precision: str | None = None  # fp32 or bf16 (hltp.precision)
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -156,13 +158,15 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         if req.progress is not None:
             cfg.train.progress = req.progress
         cfg.train.threads = req.threads or 0  # this machine's, not the saved run's
+        if req.precision is not None:
+            cfg.train.precision = req.precision
         model_cfg = from_dict(type(registry.default_config(req.kind)), cfg.model)
         objective_cfg = from_dict(type(registry.default_objective_config(req.kind)), cfg.objective)
         teacher_run = stored_path(cfg.teacher.get("run"), out)
         alone = bool(cfg.teacher.get("alone", False))
     else:
         flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device,
-                 "progress": req.progress, "threads": req.threads}
+                 "progress": req.progress, "threads": req.threads, "precision": req.precision}
         train_cfg = resolve_train_config(req.config_file, req.overrides, flags)
         model_cfg = resolve_section("model", registry.default_config(req.kind), req.config_file,
                                     req.overrides)
@@ -188,6 +192,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     train_set, val_set = data.split("train"), data.split("val")
     if len(train_set) == 0:
         raise UserError(f"{req.data}: the train split is empty (prepared with --splits 0,0,100?)")
+    check_precision(cfg.train.precision)
     if cfg.train.threads:
         apply_threads(cfg.train.threads, warn=False)
     cfg.train.threads = torch.get_num_threads()  # recorded in config.json and the checkpoint

@@ -33,6 +33,7 @@ from hltp.errors import UserError
 from hltp.evaluate import iter_batches
 from hltp.io import atomic_write_json, atomic_write_text
 from hltp.metrics import MeanAccumulator, TrajectoryMetrics
+from hltp.precision import autocast
 from hltp.progress import progress, write
 from hltp.run_config import RunConfig
 
@@ -181,7 +182,8 @@ class Trainer:
         t0, seen = time.perf_counter(), 0
         for batch in batches.iterate(self.step_in_epoch):
             batch = batch.to(env.device)
-            out = self.ddp(batch)
+            with autocast(env.device, tc.precision):
+                out = self.ddp(batch)
             self.optimizer.zero_grad(set_to_none=True)
             out.total.backward()
             if tc.grad_clip > 0:
@@ -211,7 +213,7 @@ class Trainer:
         row["epoch_wall_s"] = wall
         return row
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def validate(self) -> dict[str, float]:
         """Validation loss terms and metrics, summed over ranks."""
         env = self.env
@@ -219,9 +221,11 @@ class Trainer:
         self.objective.eval()
         for batch in iter_batches(self.val_set, self.tc.eval_batch_size, self.val_idx[env.rank::env.world]):
             batch = batch.to(env.device)
-            out = self.objective(batch)
+            with autocast(env.device, self.tc.precision):
+                out = self.objective(batch)
+                pred = self.model(batch)
             losses.update({"loss": float(out.total)} | {k: float(v) for k, v in out.terms.items()}, len(batch))
-            metrics.update(self.model(batch), batch.fut, batch.fut_mask, batch.lat, batch.lon)
+            metrics.update(pred, batch.fut, batch.fut_mask, batch.lat, batch.lon)
         self.objective.train()
         losses.all_reduce()
         metrics.all_reduce()

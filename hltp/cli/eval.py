@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
+from hltp.precision import PRECISIONS
 from hltp.threads import add_threads_argument, thread_info
 
 
@@ -28,7 +29,9 @@ def register(subparsers) -> None:
                    help="feed only the last 1.5 s of history (HLTP++(h))")
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
     p.add_argument("--batch-size", type=int, default=1024)
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device (default cpu)")
+    p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
+                   help="fp32 (default) or bf16: the forward under autocast, meant for --device cuda")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar")
     add_threads_argument(p)
@@ -36,6 +39,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hltp.distributed import resolve_device
     from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run, format_table
     from hltp.io import atomic_write_json
 
@@ -43,8 +47,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("give either a RUN folder or --baseline cv")
     if args.missing is not None and args.missing < 0:
         raise UserError(f"--missing must be >= 0 seconds, got {args.missing}")
+    resolve_device(args.device)  # no GPU: one clear line before the data is read
     cfg = EvalConfig(split=args.split, missing_s=args.missing, half_history=args.half_history,
-                     batch_size=args.batch_size, device=args.device, progress=args.progress)
+                     batch_size=args.batch_size, device=args.device, precision=args.precision,
+                     progress=args.progress)
     if args.baseline:
         report = evaluate_baseline(args.baseline, args.data, cfg)
     else:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from hltp.precision import PRECISIONS
 from hltp.threads import add_threads_argument
 
 
@@ -34,6 +35,8 @@ def register(subparsers) -> None:
     p.add_argument("--batch-size", type=int, help="global batch size (default 256)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--device", choices=["cpu", "cuda"], help="device (default cpu)")
+    p.add_argument("--precision", choices=list(PRECISIONS),
+                   help="fp32 (default) or bf16: forwards under autocast, meant for --device cuda")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
@@ -51,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
         progress=args.progress,
-        threads=args.threads,
+        threads=args.threads, precision=args.precision,
     ))
     if history and os.environ.get("RANK", "0") == "0":
         last = history[-1]

@@ -1,0 +1,81 @@
+"""--device cuda and --precision bf16|fp32: flags, recorded config, clear errors without a GPU."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+import tiny_registry
+from hltp import cli
+from hltp.errors import UserError
+from hltp.evaluate import EvalConfig, evaluate, evaluate_model
+from hltp.precision import autocast
+from hltp.runs import TrainRequest, train
+from single_thread import one_thread  # noqa: F401 (autouse fixture)
+
+BASE = dict(kind="teacher", data="memory", epochs=1, batch_size=16, overrides=["train.progress=false"])
+no_cuda = pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error of a machine without CUDA")
+
+
+def test_autocast_runs_matmuls_in_bf16_only_when_asked():
+    lin = torch.nn.Linear(3, 2)
+    x = torch.randn(4, 3)
+    with autocast("cpu", "bf16"):
+        assert lin(x).dtype == torch.bfloat16
+    with autocast("cpu", "fp32"):
+        assert lin(x).dtype == torch.float32
+
+
+def test_bf16_training_records_its_precision_and_stays_finite(tmp_path):
+    history = train(TrainRequest(out=str(tmp_path / "bf16"), precision="bf16", **BASE),
+                    registry=tiny_registry, data=tiny_registry.MemoryData())
+    config = json.loads((tmp_path / "bf16" / "config.json").read_text())
+    assert config["train"]["precision"] == "bf16" and config["train"]["device"] == "cpu"
+    assert all(torch.isfinite(torch.tensor([r["train_loss"], r["val_loss"]])).all() for r in history)
+    fp32 = train(TrainRequest(out=str(tmp_path / "fp32"), **BASE), registry=tiny_registry,
+                 data=tiny_registry.MemoryData())
+    assert json.loads((tmp_path / "fp32" / "config.json").read_text())["train"]["precision"] == "fp32"
+    assert fp32[0]["train_loss"] != history[0]["train_loss"]  # the forward really ran in bf16
+
+
+def test_unknown_precision_is_refused_before_writing(tmp_path):
+    with pytest.raises(UserError, match="unknown precision 'fp16'"):
+        train(TrainRequest(out=str(tmp_path / "r"), **(BASE | {"overrides": ["train.precision=fp16"]})),
+              registry=tiny_registry, data=tiny_registry.MemoryData())
+    assert not (tmp_path / "r").exists()
+
+
+def test_bf16_evaluation_is_close_to_fp32():
+    data = tiny_registry.MemoryData()
+    model = tiny_registry.TinyModel(tiny_registry.TinyConfig())
+    full = evaluate(model, data.split("test")).compute()
+    half = evaluate(model, data.split("test"), precision="bf16").compute()
+    assert half["rmse_avg_m"] == pytest.approx(full["rmse_avg_m"], rel=0.05)
+
+
+@no_cuda
+def test_cuda_without_a_gpu_is_one_clear_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    with pytest.raises(UserError, match="CUDA is not available"):
+        train(TrainRequest(out=str(out), device="cuda", **BASE), registry=tiny_registry,
+              data=tiny_registry.MemoryData())
+    assert not out.exists()
+    model = tiny_registry.TinyModel(tiny_registry.TinyConfig())
+    with pytest.raises(UserError, match="CUDA is not available"):
+        evaluate_model(model, "tiny", tmp_path / "no-data", EvalConfig(device="cuda"))
+    capsys.readouterr()
+    assert cli.main(["eval", "--baseline", "cv", "--data", str(tmp_path / "no-data"), "--device", "cuda"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "CUDA is not available" in err
+
+
+def test_precision_flag_choices(capsys):
+    for command in ("train", "eval"):
+        with pytest.raises(SystemExit):
+            cli.main([command, "--help"])
+        assert "--precision {fp32,bf16}" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli.main(["train", "teacher", "--data", "d", "--out", "o", "--precision", "fp16"])
+    assert "invalid choice: 'fp16'" in capsys.readouterr().err
