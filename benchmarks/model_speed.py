@@ -10,9 +10,13 @@ Per model (registry defaults, random-but-valid batches from
   (its ``infer`` and ``latency`` are the student's); ``student-kdm-cached``
   the same step reading the teacher's outputs from a built teacher-output
   cache (``hltp.teacher_cache``; the row look-up is timed with the step);
-- ``infer``: samples/s of ``model(batch)`` in eval mode under ``no_grad`` at
-  ``--batch``;
+- ``infer``: samples/s of ``model(batch)`` in eval mode under ``inference_mode``
+  (as ``hltp eval``) at ``--batch``;
 - ``latency``: milliseconds of one eval forward at batch 1.
+
+Then, from the same run: this machine's fp32 GEMM rate, the teacher's
+training FLOPs per sample and the fraction of that compute bound it reaches,
+its evaluation rate, teacher / CS-LSTM and KDM / student-alone training ratios.
 
 Each figure is the median of ``--repeats`` timed passes after ``--warmup``
 untimed ones, in wall-clock time and, in brackets, in process CPU time. The
@@ -44,6 +48,7 @@ from model_batches import random_batch  # noqa: E402
 from synthetic_batches import MemorySampleSet  # noqa: E402
 
 from hltp.distributed import DistEnv  # noqa: E402
+from hltp_energy.counts import count_operations  # noqa: E402
 from hltp.models.registry import MODEL_KINDS, build_model, build_objective, default_config  # noqa: E402
 from hltp.teacher_cache import taught_split  # noqa: E402
 
@@ -88,7 +93,7 @@ def measure(kind: str, batch_size: int, warmup: int, repeats: int) -> dict[str, 
     objective.train()
     train_s = median_seconds(train_step, warmup, repeats)
     model.eval()
-    with torch.no_grad():
+    with torch.inference_mode():  # as hltp eval runs
         infer_s = median_seconds(lambda: model(batch), warmup, repeats)
         latency_s = median_seconds(lambda: model(single), warmup, repeats)
     workdir.cleanup()
@@ -98,6 +103,51 @@ def measure(kind: str, batch_size: int, warmup: int, repeats: int) -> dict[str, 
 
 def cell(wall_cpu: tuple[float, float]) -> str:
     return f"{wall_cpu[0]:.1f} ({wall_cpu[1]:.1f})"
+
+
+def gemm_gflops(warmup: int, repeats: int) -> tuple[float, float]:
+    """This machine's fp32 matrix-product rate at the current threads, GFLOP/s (wall, CPU):
+    the compute bound the models are measured against."""
+    a, b = torch.randn(2048, 512), torch.randn(512, 512)
+    flops = 2 * 2048 * 512 * 512
+    return tuple(flops / t / 1e9 for t in median_seconds(lambda: a @ b, warmup, 5 * repeats))
+
+
+def train_flops_per_sample(kind: str, batch_size: int) -> float:
+    """FLOPs of one training sample: 2 x the forward's MACs (counted by hltp_energy) x 3, the
+    usual estimate of forward + backward (the backward takes about twice the forward)."""
+    torch.manual_seed(0)
+    model = build_model(kind, default_config(kind))
+    objective = build_objective(kind, model).train()
+    macs = count_operations(objective, random_batch(batch_size), samples=batch_size).total().macs
+    return 6.0 * macs / batch_size
+
+
+def ratio(a: tuple[float, float], b: tuple[float, float]) -> str:
+    return f"{a[0] / b[0]:.2f}x wall, {a[1] / b[1]:.2f}x CPU"
+
+
+def summary(results: dict, args) -> None:
+    """The issue-11 figures: ratios within this run and the fraction of the compute bound."""
+    print()
+    gemm = gemm_gflops(args.warmup, args.repeats)
+    print(f"fp32 GEMM (2048x512 @ 512x512): {gemm[0]:.1f} GFLOP/s wall, {gemm[1]:.1f} GFLOP/s CPU "
+          f"at {torch.get_num_threads()} thread(s)")
+    if "teacher" in results:
+        teacher = results["teacher"]["train"]
+        flops = train_flops_per_sample("teacher", args.batch)
+        bound = tuple(1e9 * g / flops for g in gemm)
+        print(f"teacher train: {flops / 1e6:.0f} MFLOP/sample (6 x forward MACs) -> compute bound "
+              f"{bound[0]:.0f} samples/s wall ({bound[1]:.0f} CPU); reached {teacher[0] / bound[0]:.0%} "
+              f"wall, {teacher[1] / bound[1]:.0%} CPU")
+        print(f"teacher eval (infer): {cell(results['teacher']['infer'])} samples/s")
+        if "cslstm" in results:
+            print(f"teacher / CS-LSTM train samples/s: {ratio(teacher, results['cslstm']['train'])}")
+    if "student" in results:
+        for kind in (KDM, KDM_CACHED):
+            if kind in results:
+                print(f"{kind} / student alone train samples/s: "
+                      f"{ratio(results[kind]['train'], results['student']['train'])}")
 
 
 def main() -> int:
@@ -115,9 +165,12 @@ def main() -> int:
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}")
     print(f"{'model':<18} {'train samples/s':>20} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
           f"   (batch {args.batch}, median of {args.repeats}; wall (CPU))")
+    results = {}
     for kind in args.models:
-        r = measure(kind, args.batch, args.warmup, args.repeats)
+        r = results[kind] = measure(kind, args.batch, args.warmup, args.repeats)
         print(f"{kind:<18} {cell(r['train']):>20} {cell(r['infer']):>20} {cell(r['latency_ms']):>20}", flush=True)
+    summary(results, args)
+    print(f"load average at the end {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0
 
 
