@@ -49,7 +49,8 @@ from synthetic_batches import MemorySampleSet  # noqa: E402
 
 from hltp.distributed import DistEnv  # noqa: E402
 from hltp_energy.counts import count_operations  # noqa: E402
-from hltp.models.registry import MODEL_KINDS, build_model, build_objective, default_config  # noqa: E402
+from hltp.models.registry import MODEL_KINDS, build_model, default_config  # noqa: E402
+from hltp.objective_registry import build_objective  # noqa: E402
 from hltp.teacher_cache import taught_split  # noqa: E402
 
 KDM = "student-kdm"  # the student trained by distillation from a teacher

@@ -13,7 +13,9 @@ from pathlib import Path
 
 from torch import nn
 
+from hltp.checkpoint import checkpoint_path, load_model
 from hltp.models.summary import count_parameters
+from hltp.run_config import stored_path
 
 @dataclass
 class LoadedRun:
@@ -29,11 +31,7 @@ class LoadedRun:
 
 def load_run(run: str | Path) -> LoadedRun:
     """Load ``RUN/checkpoint.pt``; problems with the file are :class:`hltp.errors.UserError`."""
-    from hltp.checkpoint import checkpoint_path
-    from hltp.run_config import stored_path
-    from hltp.runs import load_run_model
-
-    model, ckpt, _ = load_run_model(run)
+    model, ckpt, _ = load_model(run)
     data = (ckpt.get("config") or {}).get("data") or {}
     stored = stored_path(data.get("dir"), checkpoint_path(run).parent)  # relative to the run folder
     data_dir = Path(stored) if stored else None

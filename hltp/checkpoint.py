@@ -17,6 +17,9 @@ loads it: a file whose pickle names anything else is refused, never executed.
 Checkpoints of the first format (``hltp-run/1``) pickled numpy's RNG state and
 are refused the same way; :func:`convert_checkpoint` (``hltp checkpoint convert
 RUN --trust-checkpoint``) rewrites a trusted one in the current format.
+
+:func:`load_model` (and :func:`rebuild_model` below it) is the one way a model
+comes back from a run: its kind, its config from the checkpoint, its weights.
 """
 
 from __future__ import annotations
@@ -30,8 +33,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from hltp.config import from_dict
 from hltp.errors import UserError
 from hltp.io import atomic_torch_save
+from hltp.models import registry as model_registry
 
 FORMAT = "hltp-run/2"
 OLD_FORMATS = ("hltp-run/1",)  # pickled numpy objects: convert with --trust-checkpoint
@@ -156,3 +161,29 @@ def load_state(module: torch.nn.Module, state: dict, what: str, path: Path) -> N
     except RuntimeError as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise UserError(f"{path}: {what} weights do not fit the model built from its config ({first})") from None
+
+
+def rebuild_model(kind: str, model_config: dict[str, Any], state: dict, *, registry=None,
+                  source: str | Path = "checkpoint") -> tuple[torch.nn.Module, Any]:
+    """``(model, typed model config)`` stored as ``(kind, to_dict(config), state_dict)``, in eval mode.
+
+    ``registry`` (default :mod:`hltp.models.registry`) gives ``MODEL_KINDS``,
+    ``default_config`` and ``build_model``; an unknown kind or weights that do
+    not fit the config are :class:`UserError` naming ``source``.
+    """
+    registry = registry or model_registry
+    if kind not in registry.MODEL_KINDS:
+        raise UserError(f"{source}: unknown model kind {kind!r}")
+    cfg = from_dict(type(registry.default_config(kind)), model_config)
+    model = registry.build_model(kind, cfg)
+    load_state(model, state, kind, source)
+    return model.eval(), cfg
+
+
+def load_model(run: str | Path, *, registry=None, expected_kind: str | None = None,
+               role: str = "run") -> tuple[torch.nn.Module, dict[str, Any], Any]:
+    """``(model, checkpoint, typed model config)`` of a run folder (see :func:`load_checkpoint`)."""
+    ckpt = load_checkpoint(run, expected_kind=expected_kind, role=role)
+    model, cfg = rebuild_model(ckpt["kind"], ckpt["config"]["model"], ckpt["model"], registry=registry,
+                               source=checkpoint_path(run))
+    return model, ckpt, cfg

@@ -18,12 +18,20 @@ from typing import Callable, Iterator
 import numpy as np
 import torch
 from torch import nn
+
+from hltp.checkpoint import load_model
 from hltp.data.batch import TrajBatch
+from hltp.data.dataset import open_prepared
+from hltp.data.loader import iter_batches, subsample
+from hltp.data.transforms import with_missing
 from hltp.distributed import resolve_device
+from hltp.errors import UserError
 from hltp.metrics import TrajectoryMetrics
+from hltp.models.constant_velocity import ConstantVelocity
+from hltp.models.summary import count_parameters
 from hltp.precision import autocast
 from hltp.progress import progress as progress_bar
-from hltp.models.summary import count_parameters
+from hltp.run_config import check_data_fits, model_lengths
 
 HALF_HISTORY_STEPS = 8
 SCORED_MULTIMODAL = "most likely predicted maneuver (argmax of predicted lon x lat probabilities)"
@@ -48,22 +56,12 @@ def input_transform(missing_s: float | None, half_history: bool) -> Callable[[Tr
 
     def transform(batch: TrajBatch) -> TrajBatch:
         if missing_s:
-            from hltp.data.transforms import with_missing
-
             batch = with_missing(batch, missing_s)
         if half_history:
             batch = batch.last_steps(HALF_HISTORY_STEPS)
         return batch
 
     return transform
-
-
-def iter_batches(samples, batch_size: int, indices: np.ndarray | None = None) -> Iterator[TrajBatch]:
-    """Batches of ``samples`` in order (``indices`` selects a subset, e.g. a rank's shard)."""
-    if indices is None:
-        indices = np.arange(len(samples))
-    for start in range(0, len(indices), batch_size):
-        yield samples.batch(indices[start:start + batch_size])
 
 
 @torch.inference_mode()
@@ -151,9 +149,6 @@ def format_table(reports: list[dict]) -> str:
 
 def open_split(data_dir, split: str):
     """``(manifest, SampleSet)`` of a prepared dataset; bad paths are :class:`UserError`."""
-    from hltp.data.dataset import open_prepared
-    from hltp.errors import UserError
-
     data = open_prepared(data_dir)
     splits = data.manifest.get("splits", {})
     if splits and split not in splits:
@@ -167,8 +162,6 @@ def open_split(data_dir, split: str):
 def evaluate_model(model: nn.Module, name: str, data_dir, cfg: EvalConfig, *,
                    multimodal: bool = True) -> dict:
     """Evaluate ``model`` on ``cfg.split`` of the dataset in ``data_dir``; the JSON report."""
-    from hltp.data.loader import subsample
-
     device = resolve_device(cfg.device)  # first: no GPU is a clear error before any work
     manifest, samples = open_split(data_dir, cfg.split)
     model = model.to(device)
@@ -186,9 +179,6 @@ def evaluate_model(model: nn.Module, name: str, data_dir, cfg: EvalConfig, *,
 
 def evaluate_baseline(kind: str, data_dir, cfg: EvalConfig) -> dict:
     """Evaluate a parameter-free baseline (``"cv"``: constant velocity)."""
-    from hltp.errors import UserError
-    from hltp.models.constant_velocity import ConstantVelocity
-
     if kind != "cv":
         raise UserError(f"unknown baseline {kind!r}; known: cv")
     manifest, _ = open_split(data_dir, cfg.split)
@@ -198,11 +188,7 @@ def evaluate_baseline(kind: str, data_dir, cfg: EvalConfig) -> dict:
 
 def evaluate_run(run, data_dir, cfg: EvalConfig, *, registry=None) -> dict:
     """Evaluate the latest checkpoint of a training run folder."""
-    from hltp.errors import UserError
-    from hltp.run_config import check_data_fits, model_lengths
-    from hltp.runs import load_run_model
-
-    model, ckpt, model_cfg = load_run_model(run, registry=registry)
+    model, ckpt, model_cfg = load_model(run, registry=registry)
     manifest, _ = open_split(data_dir, cfg.split)
     check_data_fits(manifest, model_cfg, str(data_dir))
     hist_steps, _ = model_lengths(model_cfg)

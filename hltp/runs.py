@@ -3,61 +3,45 @@
 ``registry`` is any module-like object with ``MODEL_KINDS``,
 ``default_config(kind)``, ``default_objective_config(kind)``,
 ``build_model(kind, cfg)`` and ``build_objective(kind, model, cfg, teacher=None)`` (by default
-:mod:`hltp.models.registry`); ``data`` anything with ``.manifest`` and
-``.split(name)`` (by default :func:`hltp.data.dataset.open_prepared`).
+:data:`DEFAULT_REGISTRY`: the models of :mod:`hltp.models.registry` with the
+objectives of :mod:`hltp.objective_registry`); ``data`` anything with
+``.manifest`` and ``.split(name)`` (by default :func:`hltp.data.dataset.open_prepared`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import torch
 from torch import nn
 
 from hltp import checkpoint as ck
+from hltp import objective_registry
 from hltp.config import from_dict, to_dict
+from hltp.data.dataset import open_prepared
 from hltp.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
 from hltp.precision import check_precision
 from hltp.run_config import (RunConfig, check_data_fits, resolve_section, resolve_train_config, run_relative,
                               stored_path)
 from hltp.teacher_cache import taught_split, teacher_hash
+from hltp.models import registry as model_registry
 from hltp.threads import apply_threads
-from hltp.train import split_indices
+from hltp.train import Trainer, split_indices
 
 
-def default_registry():
-    from hltp.models import registry
-
-    return registry
+DEFAULT_REGISTRY = SimpleNamespace(
+    MODEL_KINDS=model_registry.MODEL_KINDS, default_config=model_registry.default_config,
+    build_model=model_registry.build_model,
+    default_objective_config=objective_registry.default_objective_config,
+    build_objective=objective_registry.build_objective)
 
 
 def open_data(data_dir: str | Path):
-    from hltp.data.dataset import open_prepared
-
     return open_prepared(data_dir)
-
-
-def build_from_checkpoint(ckpt: dict[str, Any], registry, path: Path) -> tuple[nn.Module, Any]:
-    """``(model, model_config)`` rebuilt from a checkpoint, weights loaded, in eval mode."""
-    kind = ckpt["kind"]
-    if kind not in registry.MODEL_KINDS:
-        raise UserError(f"{path}: unknown model kind {kind!r}")
-    cfg = from_dict(type(registry.default_config(kind)), ckpt["config"]["model"])
-    model = registry.build_model(kind, cfg)
-    ck.load_state(model, ckpt["model"], kind, path)
-    return model.eval(), cfg
-
-
-def load_run_model(run: str | Path, *, registry=None, expected_kind: str | None = None,
-                   role: str = "run") -> tuple[nn.Module, dict[str, Any], Any]:
-    """``(model, checkpoint, model_config)`` of a run folder."""
-    registry = registry or default_registry()
-    ckpt = ck.load_checkpoint(run, expected_kind=expected_kind, role=role)
-    model, cfg = build_from_checkpoint(ckpt, registry, ck.checkpoint_path(run))
-    return model, ckpt, cfg
 
 
 @dataclass
@@ -106,8 +90,8 @@ def _build_objective(registry, kind: str, objective_cfg, model: nn.Module, teach
         if not teacher_run:
             raise UserError("training a student needs --teacher RUN (a trained teacher run folder), "
                             "or --no-teacher to train it alone without distillation")
-        model_t, ckpt, teacher_cfg = load_run_model(teacher_run, registry=registry,
-                                                    expected_kind="teacher", role="--teacher")
+        model_t, ckpt, teacher_cfg = ck.load_model(teacher_run, registry=registry,
+                                                   expected_kind="teacher", role="--teacher")
         fut_len_check(teacher_cfg)
         teacher = _Teacher(model_t, teacher_hash(model_t, ckpt["config"]["model"]))
     elif teacher_run:
@@ -140,9 +124,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     A KDM student reads its teacher's outputs from a cache (``objective.kdm.teacher_cache``,
     :mod:`hltp.teacher_cache`), built here on the first start and reused on ``--resume``.
     """
-    from hltp.train import Trainer
-
-    registry = registry or default_registry()
+    registry = registry or DEFAULT_REGISTRY
     if req.kind not in registry.MODEL_KINDS:
         raise UserError(f"unknown model kind {req.kind!r}; known: {', '.join(registry.MODEL_KINDS)}")
     out = Path(req.out)

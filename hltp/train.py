@@ -27,10 +27,9 @@ import numpy as np
 import torch
 from torch import nn
 from hltp import checkpoint as ck
-from hltp.data.loader import EpochBatches, subsample
+from hltp.data.loader import EpochBatches, iter_batches, subsample
 from hltp.distributed import DistEnv
 from hltp.errors import UserError
-from hltp.evaluate import iter_batches
 from hltp.io import atomic_write_json, atomic_write_text
 from hltp.metrics import MeanAccumulator, TrajectoryMetrics
 from hltp.precision import autocast

@@ -1,4 +1,4 @@
-"""Model registry: build, config round trip, rebuild from a checkpoint's parts, objectives, overfit."""
+"""Model and objective registries: build, config round trip, rebuild from a checkpoint's parts, objectives, overfit."""
 
 from __future__ import annotations
 
@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from hltp import losses
+from hltp import losses, objective_registry
+from hltp.checkpoint import rebuild_model
 from hltp.cli import main
 from hltp.config import from_dict, to_dict
 from hltp.data.dataset import open_prepared
 from hltp.distill import KDMDistiller
 from hltp.errors import UserError
-from hltp.models import registry
-from hltp.models.registry import MODEL_KINDS, build_model, build_objective, default_config
+from hltp.models.registry import MODEL_KINDS, build_model, default_config
+from hltp.objective_registry import build_objective
 from hltp.objectives import SupervisedObjective
 from model_batches import random_batch
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
@@ -47,7 +48,8 @@ def test_rebuilt_model_gives_identical_outputs(kind):
     torch.manual_seed(3)
     model = build_model(kind, TINY[kind]).eval()
     cfg_dict = to_dict(model.cfg)
-    rebuilt = registry.rebuild_model(kind, cfg_dict, model.state_dict()).eval()
+    rebuilt, cfg = rebuild_model(kind, cfg_dict, model.state_dict())
+    assert cfg == model.cfg and not rebuilt.training
     batch = random_batch(3, seed=2)
     with torch.no_grad():
         a, b = model(batch), rebuilt(batch)
@@ -62,7 +64,7 @@ def test_user_mistakes_are_user_errors():
         build_model("cslstm", {"encoder_width": 3})
     small = build_model("cslstm", TINY["cslstm"])
     with pytest.raises(UserError, match="do not fit"):
-        registry.rebuild_model("cslstm", to_dict(default_config("cslstm")), small.state_dict())
+        rebuild_model("cslstm", to_dict(default_config("cslstm")), small.state_dict())
     teacher = build_model("teacher", TINY["teacher"])
     with pytest.raises(UserError, match="only used to distill"):
         build_objective("cslstm", small, teacher=teacher)
@@ -83,11 +85,11 @@ def test_objective_kinds_and_terms():
     assert set(build_objective("student", student)(batch).terms) == {"traj", "man"}
     kdm = build_objective("student", student, teacher=teacher)
     assert isinstance(kdm, KDMDistiller) and kdm.log_var is not None
-    fixed_cfg = registry.default_objective_config("student")
+    fixed_cfg = objective_registry.default_objective_config("student")
     fixed_cfg.kdm.learned = False
     assert build_objective("student", student, fixed_cfg, teacher=teacher).log_var is None
-    cfg = registry.default_objective_config("student")
-    assert from_dict(registry.ObjectiveConfig, to_dict(cfg)) == cfg
+    cfg = objective_registry.default_objective_config("student")
+    assert from_dict(objective_registry.ObjectiveConfig, to_dict(cfg)) == cfg
 
 
 def test_cslstm_schedule_mse_then_nll_with_cross_entropy():
@@ -115,7 +117,7 @@ def test_cslstm_schedule_mse_then_nll_with_cross_entropy():
 
 def test_mixture_nll_option():
     model = build_model("cslstm", TINY["cslstm"])
-    cfg = registry.default_objective_config("cslstm")
+    cfg = objective_registry.default_objective_config("cslstm")
     cfg.loss.traj_nll, cfg.loss.pretrain_epochs = "mixture", 0
     batch = random_batch(4, seed=6)
     out = build_objective("cslstm", model, cfg)(batch)
@@ -198,7 +200,7 @@ def test_student_with_kdm_overfits(fitted_teacher, samples):
 def test_cslstm_overfits_through_its_schedule(samples):
     torch.manual_seed(0)
     model = build_model("cslstm", TINY["cslstm"])
-    cfg = registry.default_objective_config("cslstm")
+    cfg = objective_registry.default_objective_config("cslstm")
     cfg.loss.pretrain_epochs = 1
     before = _gt_mode_rmse(model, samples)
     # Epoch 0 is MSE pre-training, epoch 1 onwards the NLL. CS-LSTM predicts absolute positions
@@ -212,7 +214,7 @@ def test_cslstm_overfits_through_its_schedule(samples):
 
 def test_unimodal_cslstm_objective_has_no_maneuver_loss():
     model = build_model("cslstm", {**TINY["cslstm"], "multimodal": False})
-    cfg = registry.default_objective_config("cslstm")
+    cfg = objective_registry.default_objective_config("cslstm")
     cfg.loss.pretrain_epochs = 0
     batch = random_batch(4, seed=7)
     out = build_objective("cslstm", model, cfg)(batch)

@@ -65,3 +65,11 @@ class EpochBatches:
         """Batches ``start, start + 1, ...`` of this epoch."""
         for k in range(start, len(self)):
             yield self.samples.batch(self.order[k * self.batch_size:(k + 1) * self.batch_size])
+
+
+def iter_batches(samples, batch_size: int, indices: np.ndarray | None = None) -> Iterator[TrajBatch]:
+    """Batches of ``samples`` in order (``indices`` selects a subset, e.g. a rank's shard)."""
+    if indices is None:
+        indices = np.arange(len(samples))
+    for start in range(0, len(indices), batch_size):
+        yield samples.batch(indices[start:start + batch_size])

@@ -1,0 +1,77 @@
+"""Every model kind's training objective: its config and how it is built.
+
+Objectives (:func:`build_objective`) return :class:`~hltp.objectives.LossOutput`
+and own every learnable parameter of training:
+
+- ``teacher``: ``L_traj + L_man + L_st``.
+- ``student``: with a ``teacher`` given, KDM distillation against it
+  (:class:`hltp.distill.KDMDistiller`; ``cfg.kdm.learned = False`` for fixed
+  equal weights); without one, the plain ``L_traj + L_man`` (the paper's
+  ablation F, HLTP++(SM)).
+- ``cslstm``: CS-LSTM's schedule: ``cfg.loss.pretrain_epochs`` (default 5)
+  epochs of trajectory MSE, then ``L_traj + L_man`` with cross-entropy
+  maneuver loss. The trainer must call ``objective.set_epoch(epoch)`` at the
+  start of each epoch (every objective has the hook).
+
+Training NLL scores the ground-truth maneuver's mode (``cfg.loss.traj_nll =
+"mixture"`` for the mixture NLL); evaluation never uses ground truth.
+
+>>> from hltp.models.registry import build_model
+>>> build_objective("cslstm", build_model("cslstm")).cfg.pretrain_epochs
+5
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from torch import nn
+
+from hltp.distill import KDMConfig, KDMDistiller
+from hltp.errors import UserError
+from hltp.models.registry import check_kind
+from hltp.objectives import LossConfig, Objective, SupervisedObjective
+
+
+@dataclass
+class ObjectiveConfig:
+    loss: LossConfig = field(default_factory=LossConfig)
+    kdm: KDMConfig = field(default_factory=KDMConfig)  # student with a teacher only
+
+
+def default_objective_config(kind: str) -> ObjectiveConfig:
+    """The default objective config of ``kind`` (CS-LSTM: 5 MSE epochs, cross-entropy)."""
+    check_kind(kind)
+    if kind == "cslstm":
+        return ObjectiveConfig(loss=LossConfig(maneuver_loss="ce", pretrain_epochs=5))
+    return ObjectiveConfig()
+
+
+def _maneuvers(model: nn.Module) -> tuple[int, int] | None:
+    cfg = getattr(model, "cfg", None)
+    if cfg is None or not getattr(cfg, "multimodal", True):
+        return None
+    return getattr(cfg, "n_lat", None), getattr(cfg, "n_lon", None)
+
+
+def build_objective(
+    kind: str,
+    model: nn.Module,
+    cfg: ObjectiveConfig | None = None,
+    teacher: nn.Module | None = None,
+) -> Objective:
+    """The training objective of ``kind`` around ``model`` (see the module docstring)."""
+    check_kind(kind)
+    if cfg is None:
+        cfg = default_objective_config(kind)
+    if teacher is None:
+        return SupervisedObjective(model, cfg.loss)
+    if kind != "student":
+        raise UserError(f"a teacher is only used to distill a student, not a {kind}")
+    stu, tea = _maneuvers(model), _maneuvers(teacher)
+    if stu is not None and tea is not None and stu != tea:
+        raise UserError(
+            f"student maneuver classes {stu[0]} x {stu[1]} differ from the teacher's "
+            f"{tea[0]} x {tea[1]} (lat x lon)"
+        )
+    return KDMDistiller(model, teacher, cfg.kdm, cfg.loss)
