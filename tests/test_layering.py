@@ -1,0 +1,97 @@
+"""The layers import downwards only: no import circle, models know no training code.
+
+Read from the source with ``ast`` (every import, at module top or inside a
+function), so a lazy import cannot hide a circle.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# Distribution folder -> import name.
+PACKAGES = {"fasnn": "fasnn", "hltp": "hltp", "export": "hltp_export", "energy": "hltp_energy"}
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = [PACKAGES[rel.parts[0]], *rel.parts[1:]]
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports() -> dict[str, set[str]]:
+    """Project module -> the project modules it imports (``from a import b`` counts a.b if a module)."""
+    files = [p for folder in PACKAGES for p in (ROOT / folder).rglob("*.py")]
+    modules = {_module_name(p): p for p in files}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        found: set[str] = set()
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + [base]).strip(".")
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
+            else:
+                continue
+            found.update(t for t in targets if t in modules and t != name)
+        graph[name] = found
+    return graph
+
+
+GRAPH = _imports()
+
+
+def _cycle() -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(GRAPH[m]):
+            # importing a package runs its __init__, but a submodule importing its own
+            # package's __init__ is not a circle of ideas; skip parent packages
+            if m.startswith(d + "."):
+                continue
+            if state.get(d) == 1:
+                return stack[stack.index(d):] + [d]
+            if d not in state and (c := visit(d)):
+                return c
+        stack.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(GRAPH):
+        if m not in state and (c := visit(m)):
+            return c
+    return None
+
+
+def test_no_import_circle():
+    assert _cycle() is None, " -> ".join(_cycle() or [])
+
+
+@pytest.mark.parametrize("forbidden", ["hltp.objectives", "hltp.distill", "hltp.objective_registry",
+                                       "hltp.train", "hltp.runs", "hltp.cli", "hltp.checkpoint"])
+def test_models_import_no_training_code(forbidden):
+    offenders = {m: sorted(d for d in deps if d == forbidden or d.startswith(forbidden + "."))
+                 for m, deps in GRAPH.items() if m.startswith("hltp.models")}
+    assert not any(offenders.values()), {m: d for m, d in offenders.items() if d}
+
+
+def test_fasnn_imports_nothing_of_the_application():
+    offenders = {m: sorted(d for d in deps if not d.startswith("fasnn"))
+                 for m, deps in GRAPH.items() if m.startswith("fasnn")}
+    assert not any(offenders.values()), {m: d for m, d in offenders.items() if d}
+
+
+def test_the_graph_sees_lazy_imports():
+    # hltp.cli.train imports hltp.runs inside run(): the graph must still see it.
+    assert "hltp.runs" in GRAPH["hltp.cli.train"]
