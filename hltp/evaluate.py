@@ -13,7 +13,7 @@ Input variants of the paper's robustness study:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Callable
 
 import numpy as np
 import torch
