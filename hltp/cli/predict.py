@@ -38,18 +38,18 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from hltp.checkpoint import load_model
     from hltp.data.loader import subsample
     from hltp.evaluate import open_split
     from hltp.predict import SUFFIXES, predict_table, write_table
     from hltp.progress import progress
     from hltp.run_config import check_data_fits
-    from hltp.runs import load_run_model
 
     if Path(args.out).suffix not in SUFFIXES:
         raise UserError(f"--out {args.out}: expected a .parquet or .csv file")
     if args.max_samples < 0:
         raise UserError(f"--max-samples must be >= 0, got {args.max_samples}")
-    model, ckpt, model_cfg = load_run_model(args.run)
+    model, ckpt, model_cfg = load_model(args.run)
     manifest, samples = open_split(args.data, args.split)
     check_data_fits(manifest, model_cfg, str(args.data))
     idx = subsample(len(samples), args.max_samples, 0)
