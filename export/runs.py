@@ -17,6 +17,7 @@ from hltp.checkpoint import checkpoint_path, load_model
 from hltp.models.summary import count_parameters
 from hltp.run_config import stored_path
 
+
 @dataclass
 class LoadedRun:
     path: Path
