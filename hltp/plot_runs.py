@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hltp.checkpoint import load_model
 from hltp.data.dataset import open_prepared
 from hltp.errors import UserError
 from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.models.summary import count_parameters
 from hltp.plots import (plot_heatmaps, plot_kdm_curves, plot_missing_curve, plot_modes, plot_rmse_horizons,
                         plot_training_curves)
-from hltp.runs import load_run_model
 
 
 @dataclass
@@ -92,7 +92,7 @@ def plot_runs(runs: list[str | Path] | dict[str, Path], data: str | Path, out: s
     models, preds = {}, {}
     with torch.no_grad():
         for name, run in names.items():
-            models[name] = load_run_model(run)[0]
+            models[name] = load_model(run)[0]
             preds[name] = models[name](batch)
     sizes = ", ".join(f"{n} {count_parameters(m) / 1e3:.1f}K params" for n, m in models.items())
     local = list(range(len(idx)))
