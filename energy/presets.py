@@ -30,8 +30,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hltp.errors import UserError
-
 
 @dataclass(frozen=True)
 class EnergyPreset:
@@ -61,8 +59,8 @@ PRESETS: dict[str, EnergyPreset] = {
 
 
 def get_preset(name: str) -> EnergyPreset:
-    """The preset called ``name``; an unknown name is a :class:`UserError`."""
+    """The preset called ``name``; an unknown name is a ``ValueError`` naming the known ones."""
     try:
         return PRESETS[name]
     except KeyError:
-        raise UserError(f"unknown energy preset {name!r}; known: {', '.join(PRESETS)}") from None
+        raise ValueError(f"unknown energy preset {name!r}; known: {', '.join(PRESETS)}") from None

@@ -9,7 +9,6 @@ import torch
 from torch import nn
 
 import fasnn
-from hltp.errors import UserError
 from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig
 from hltp_energy.counts import count_operations, fft_op_counts
@@ -107,7 +106,7 @@ def test_energy_prices_each_count() -> None:
 def test_presets_follow_horowitz() -> None:
     assert [(PRESETS[k].mac_pj, PRESETS[k].ac_pj) for k in ("fp32", "fp16", "int8")] == [
         (4.6, 0.9), (1.5, 0.4), (0.23, 0.03)]
-    with pytest.raises(UserError, match="unknown energy preset"):
+    with pytest.raises(ValueError, match="unknown energy preset"):
         get_preset("tpu")
 
 

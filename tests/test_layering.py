@@ -92,6 +92,14 @@ def test_fasnn_imports_nothing_of_the_application():
     assert not any(offenders.values()), {m: d for m, d in offenders.items() if d}
 
 
+def test_energy_counter_imports_nothing_of_hltp():
+    # hltp_energy counts and prices any torch model; only its latency module still
+    # reaches the exporter (hltp_export), for the ONNX backend.
+    offenders = {m: sorted(d for d in deps if d == "hltp" or d.startswith("hltp."))
+                 for m, deps in GRAPH.items() if m.startswith("hltp_energy")}
+    assert not any(offenders.values()), {m: d for m, d in offenders.items() if d}
+
+
 def test_the_graph_sees_lazy_imports():
     # hltp.cli.train imports hltp.runs inside run(): the graph must still see it.
     assert "hltp.runs" in GRAPH["hltp.cli.train"]

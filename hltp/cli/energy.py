@@ -52,7 +52,10 @@ def run(args: argparse.Namespace) -> int:
 
     presets = tuple(p.strip() for p in args.presets.split(",") if p.strip())
     for name in (*presets, args.table_preset):
-        get_preset(name)
+        try:
+            get_preset(name)
+        except ValueError as e:
+            raise UserError(str(e)) from None
     if args.table_preset not in presets:
         raise UserError(f"--table-preset {args.table_preset} is not among --presets {','.join(presets)}")
     if args.samples < 1:
