@@ -74,6 +74,40 @@ def _cycle() -> list[str] | None:
     return None
 
 
+# The README's layer drawing, top to bottom: a module may import its own layer and
+# those below. A module belongs to the longest prefix that names it.
+LAYERS = [
+    ["hltp.cli", "hltp_export.cli", "hltp_export.cli_onnx", "hltp_export.cli_nir"],
+    ["hltp.experiments", "hltp.demo", "hltp.demo_steps", "hltp.plot_runs", "hltp.predict"],
+    ["hltp_export", "hltp_energy"],
+    ["hltp.runs"],
+    ["hltp.train", "hltp.evaluate"],
+    ["hltp.checkpoint"],
+    ["hltp.objectives", "hltp.distill", "hltp.objective_registry", "hltp.teacher_cache"],
+    ["hltp.losses", "hltp.metrics", "hltp.density", "hltp.plots"],
+    ["hltp.models"],
+    ["fasnn"],
+    ["hltp.data"],
+    ["hltp.data.batch"],
+    ["hltp", "hltp.errors", "hltp.io", "hltp.config", "hltp.run_config", "hltp.distributed",
+     "hltp.threads", "hltp.precision", "hltp.progress"],
+]
+
+
+def _layer(module: str) -> int:
+    found = [(len(p), i) for i, row in enumerate(LAYERS) for p in row
+             if module == p or module.startswith(p + ".")]
+    assert found, f"{module} is in no layer of LAYERS: add it where it belongs"
+    return max(found)[1]
+
+
+def test_every_import_goes_down_or_across():
+    upward = [f"{m} -> {d}" for m, deps in sorted(GRAPH.items()) for d in sorted(deps)
+              if _layer(d) < _layer(m) and not m.startswith(d + ".")]
+    assert not upward, ("imports that climb a layer (move the code, or place a new module in "
+                        f"LAYERS and the README's drawing): {upward}")
+
+
 def test_no_import_circle():
     assert _cycle() is None, " -> ".join(_cycle() or [])
 
