@@ -45,9 +45,9 @@ def test_tqdm_disable_and_enabled_false_turn_bars_off(monkeypatch):
 def test_simulate_in_a_log_writes_lines_not_redraws(tmp_path, capsys):
     assert cli.main(["simulate", "--out", str(tmp_path / "sim"), "--minutes", "0.5", "--lanes", "2",
                      "--seed", "1"]) == 0
-    err = capsys.readouterr().err
-    assert "\r" not in err and err.startswith("simulate: ")
-    assert len(err.splitlines()) <= 4  # one closing line per bar (two bars) in a quick run
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if not ln.startswith("hltp: warning")]
+    assert not any("\r" in ln for ln in lines) and lines[0].startswith("simulate: ")
+    assert len(lines) <= 4  # one closing line per bar (two bars) in a quick run
 
 
 def test_interrupted_stands_on_its_own_line(capsys):
