@@ -109,14 +109,16 @@ def test_complexity_rows_cost_columns_and_cached_reports(tiny, capsys):
 
 def test_ablation_columns_a_to_g_in_the_papers_layout(tiny, capsys):
     result, _ = experiment("ablation", tiny, capsys)
-    assert [r["method"] for r in result["rows"]] == ["A", "B", "C", "D", "E", "F", "G teacher", "G student"]
+    assert [r["method"] for r in result["rows"]] == ["A", "B", "C", "D", "E", "F", "F′", "G teacher", "G student"]
     runs = {r["method"]: (r["run"], r["compared_with"]) for r in result["rows"]}
     assert runs["A"] == ("teacher_no_visual_pooling", "G teacher") and runs["F"] == ("student_alone", "G student")
     table = result["tables"][0]
     assert [row[0] for row in table["rows"]] == ["1", "2", "3", "4", "5", "AVG", "Δ AVG vs its full model"]
-    assert len(table["head"]) == 9 and all(len(row) == 9 for row in table["rows"])
+    assert len(table["head"]) == 10 and all(len(row) == 10 for row in table["rows"])
     assert result["tables"][1]["rows"][5][1] == "1.77/0.38"  # the paper's A, AVG, NGSIM/HighD
-    assert result["rows"][0]["paper_HighD_5s"] == 0.78
+    assert result["tables"][1]["head"] == ["Time (s)", "A", "B", "C", "D", "E", "F", "G"]
+    assert result["rows"][0]["paper_HighD_5s"] == 0.78 and result["rows"][6]["paper_NGSIM_avg"] is None
+    assert runs["F′"] == ("student_fixed", "G student")
 
 
 def test_fasnn_ablation_rows_and_switches(tiny, capsys):

@@ -2,8 +2,9 @@
 
 - ``tiny``: seconds per experiment (the CI test): toy model sizes, a few dozen samples,
   one epoch, two seeds so the seed-spread code path runs.
-- ``cpu``: ``hltp experiment all`` in about an hour on 2 CPU cores: the paper's model
-  sizes on a seeded subset of the training samples for 2 epochs, two seeds.
+- ``cpu``: ``hltp experiment all`` within an hour on 2 CPU cores: the paper's model
+  sizes on a seeded subset of 16,000 training samples for 2 epochs, two seeds (26 runs;
+  about 40 min by the README's measured training throughputs: an estimate).
 - ``paper``: the paper's recipe (:class:`hltp.run_config.TrainConfig` defaults: Adam,
   cosine 1e-3 -> 1e-5, batch 256, all samples), three seeds, every test sample.
 
@@ -71,7 +72,7 @@ BUDGETS: dict[str, Budget] = {
                    max_eval_samples=64, seeds=2,
                    measure=MeasureConfig(energy_samples=8, backends=("eager",), warmup=1, repeats=3,
                                          throughput_repeats=1), model_overrides=TINY_MODEL_OVERRIDES),
-    "cpu": Budget("cpu", epochs=2, batch_size=64, lr=2e-3, max_train_samples=8000, max_val_samples=1000,
+    "cpu": Budget("cpu", epochs=2, batch_size=64, lr=2e-3, max_train_samples=16000, max_val_samples=1000,
                   max_eval_samples=4000, seeds=2,
                   measure=MeasureConfig(energy_samples=128)),
     "paper": Budget("paper", epochs=_PAPER.epochs, batch_size=_PAPER.batch_size, lr=_PAPER.lr,

@@ -2,7 +2,8 @@
 
 Which switch makes which of the paper's variants (see the README's experiment table):
 ablations A, B, C and E remove a component of the teacher, D (no FA-SNN: a GRU) and F
-(no KDM: the student trained alone, HLTP++(SM)) are students; the FA-SNN variants
+(no KDM: the student trained alone, HLTP++(SM)) are students, as is F′ (not in the paper:
+distilled with fixed equal weights, KDM's learned weighting alone removed); the FA-SNN variants
 drop the student's adaptive threshold (AST) and/or Fourier feature (FT).
 """
 
@@ -25,6 +26,7 @@ TEACHER_ABLATIONS = {  # letter -> the teacher without that component
 STUDENT_ABLATIONS = {
     "D": RunSpec("student_recurrent", "student", ("model.neuron=recurrent",), teacher=TEACHER),
     "F": STUDENT_ALONE,
+    "F′": STUDENT_FIXED,  # not the paper's: KDM kept, only its learned weighting removed
 }
 
 FASNN_VARIANTS = {  # name -> (AST, FT, run); FA-SNN is the student itself
