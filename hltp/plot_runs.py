@@ -112,7 +112,8 @@ def plot_runs(runs: list[str | Path] | dict[str, Path], data: str | Path, out: s
                                       title=f"RMSE vs horizon on {scored:,} samples of {label}\n{sizes}"))
     curves = {name: Path(run) / "metrics.csv" for name, run in names.items() if (Path(run) / "metrics.csv").exists()}
     if curves:
-        written.append(plot_training_curves(curves, out / "training_curves.png", also=("svg",)))
+        written.append(plot_training_curves(curves, out / "training_curves.png", also=("svg",),
+                                            title=f"Training curves per epoch on {label}; {sizes}"))
         written.append(plot_kdm_curves(curves, out / "kdm_curves.png",
                                        title=f"Training losses and KDM weights per epoch; {sizes}"))
     for i, (curve, title) in enumerate(missing):

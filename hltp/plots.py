@@ -126,9 +126,14 @@ def plot_predictions(predictions: dict[str, Prediction], hist: torch.Tensor, fut
 
 
 def _integer_epochs(ax) -> None:
+    """Whole-number epoch ticks: every epoch when few (one epoch too), else a whole-number locator."""
     from matplotlib.ticker import MaxNLocator
 
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    xs = [x for line in ax.get_lines() for x in line.get_xdata()]
+    if xs and max(xs) - min(xs) <= 15:
+        ax.set_xticks(range(int(min(xs)), int(max(xs)) + 1))
+    else:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
 def _mean_std(per_seed) -> tuple[np.ndarray, np.ndarray]:
@@ -200,6 +205,9 @@ def plot_kdm_curves(runs: dict[str, str | Path], out: str | Path, *, title: str)
     axes[0].set_yscale("symlog")  # NLL may be negative late in training
     axes[1].set(ylabel="maneuver loss", title="maneuver loss")
     axes[2].set(ylabel="weight 1/(2σ²)", title="KDM's learned weights")
+    if not axes[2].get_lines():
+        axes[2].text(0.5, 0.5, "no KDM student among these runs", ha="center", va="center",
+                     transform=axes[2].transAxes, fontsize=9, color="0.4")
     for ax in axes:
         ax.set_xlabel("epoch")
         _integer_epochs(ax)
@@ -229,6 +237,13 @@ def plot_cost_accuracy(points: dict[str, tuple[float, list[float], int]], out: s
 LANE_WIDTH_M = 3.66  # NGSIM's 12 ft lanes: the dashed lane markings drawn around the target's lane
 
 
+def _y_range(batch, i: int, preds) -> tuple[float, float]:
+    """Longitudinal extent of sample ``i``: its history, truth and every predicted mean, with margins."""
+    ys = [batch.hist[i, :, 1], batch.fut[i, :, 1], *(p.traj[i, :, :, 1].flatten() for p in preds)]
+    ys = torch.cat([y.detach().float().cpu() for y in ys])
+    return float(ys.min()) - 5, float(ys.max()) + 10
+
+
 def _road(ax, nbr_hist: np.ndarray, nbr_mask: np.ndarray, y_range: tuple[float, float]) -> None:
     """Lane markings (centred on the target's present position) and the neighbours' histories."""
     for k in (-2.5, -1.5, -0.5, 0.5, 1.5, 2.5):
@@ -250,7 +265,7 @@ def plot_modes(predictions: dict[str, Prediction], batch, out: str | Path, *, ti
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, i in zip(axes[:, 0], samples):
         h, f = batch.hist[i].cpu().numpy(), batch.fut[i].cpu().numpy()
-        y_range = (float(h[:, 1].min()) - 5, float(f[:, 1].max()) + 20)
+        y_range = _y_range(batch, i, predictions.values())
         _road(ax, batch.nbr_hist[i].cpu().numpy(), batch.nbr_mask[i].cpu().numpy(), y_range)
         ax.plot(h[:, 1], h[:, 0], "k.-", lw=1.5, label="history")
         ax.plot(f[:, 1], f[:, 0], "--", color="k", lw=1.5, label="ground truth")
@@ -277,7 +292,7 @@ def plot_heatmaps(pred: Prediction, batch, out: str | Path, *, title: str, sampl
     fig, axes = plt.subplots(len(samples), 1, figsize=(11, 2.3 * len(samples) + 0.6), squeeze=False)
     for ax, i in zip(axes[:, 0], samples):
         h, f = batch.hist[i].cpu().numpy(), batch.fut[i].cpu().numpy()
-        ys = np.linspace(float(h[:, 1].min()) - 5, float(f[:, 1].max()) + 20, 300)
+        ys = np.linspace(*_y_range(batch, i, [pred]), 300)
         xs = np.linspace(-3 * LANE_WIDTH_M, 3 * LANE_WIDTH_M, 90)
         dens = mixture_density(pred, i, xs, ys)
         img = ax.imshow(np.log10(dens.T + 1e-6), extent=(ys[0], ys[-1], xs[-1], xs[0]), aspect="auto",
