@@ -5,8 +5,9 @@ on two cores run four busy threads that spin against each other (a small
 teacher fell from ~1,000 to 12 samples/s). Every compute command therefore
 takes ``--threads N`` (:func:`add_threads_argument`); its default,
 :func:`default_threads`, is the cores this process may run on
-(``os.sched_getaffinity``) divided among the DDP ranks of this machine
-(``LOCAL_WORLD_SIZE``) and the data-loading workers. :func:`apply_threads`
+(``os.sched_getaffinity``) that the load average leaves idle, divided among
+the DDP ranks of this machine (``LOCAL_WORLD_SIZE``) and the data-loading
+workers. :func:`apply_threads`
 sets torch's intra-op and inter-op threads and ``OMP_NUM_THREADS`` (inherited
 by data workers and subprocesses), and warns in one line on stderr when the
 load average already exceeds the cores.
@@ -26,8 +27,9 @@ from typing import TextIO
 
 from hltp.errors import UserError
 
-THREADS_HELP = ("torch intra-/inter-op and OpenMP threads; by default the available cores divided "
-                "among the DDP ranks on this machine")
+THREADS_HELP = ("torch intra-/inter-op and OpenMP threads; by default the idle cores (those of this "
+                "process's CPU affinity that the load average leaves free) divided among the DDP ranks "
+                "on this machine")
 
 
 def available_cores() -> int:
@@ -38,16 +40,27 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def default_threads(workers: int = 0, ranks: int | None = None) -> int:
+def default_threads(workers: int = 0, ranks: int | None = None, load: float | None = None) -> int:
     """The available cores shared by ``ranks`` processes (default ``LOCAL_WORLD_SIZE``),
     each with ``workers`` data-loading workers besides itself; at least 1.
 
-    >>> default_threads(ranks=1) == available_cores()
+    Available means in this process's CPU affinity and not already busy: with a
+    1-minute load average ``load`` (default :func:`load_average`) the other jobs
+    hold about that many cores, so only the rest (rounded) is shared out. Threads
+    beyond the idle cores only spin against the other jobs: on 2 cores beside
+    other work, training with 2 threads ran 8 times slower than with 1.
+
+    >>> default_threads(ranks=1, load=0.0) == available_cores()
     True
+    >>> default_threads(ranks=1, load=available_cores() + 3.0)
+    1
     """
     if ranks is None:
         ranks = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
-    return max(1, available_cores() // (max(1, ranks) * (1 + max(0, workers))))
+    cores = available_cores()
+    idle = cores - (load_average() if load is None else load)
+    usable = min(cores, max(1, int(idle + 0.5)))
+    return max(1, usable // (max(1, ranks) * (1 + max(0, workers))))
 
 
 def _positive(text: str) -> int:

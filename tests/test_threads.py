@@ -37,6 +37,15 @@ def test_default_divides_the_available_cores_among_ranks_and_workers(monkeypatch
     assert threads.default_threads() == 1
 
 
+def test_default_leaves_the_cores_other_jobs_keep_busy(monkeypatch):
+    monkeypatch.setattr(threads.os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+    monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
+    assert threads.default_threads(load=0.4) == 8 and threads.default_threads(load=3.2) == 5
+    assert threads.default_threads(load=3.2, ranks=2) == 2 and threads.default_threads(load=12.0) == 1
+    monkeypatch.setattr(threads, "load_average", lambda: 6.9)  # what the CLI default reads
+    assert threads.default_threads() == 1 and threads.apply_threads(None, warn=False) == 1
+
+
 def test_apply_sets_torch_and_openmp_and_can_be_called_again(capsys):
     assert threads.apply_threads(1) == 1
     assert torch.get_num_threads() == 1 and os.environ["OMP_NUM_THREADS"] == "1"
