@@ -85,6 +85,18 @@ def train_variant(out: Path, variant: str, seed: int, args) -> None:
 
 
 def measure(run: Path, data: Path, bench: BenchConfig | None, *, score: bool = True) -> dict:
+    """:func:`measure_run`, kept in ``RUN/efficiency.json`` and reused while the checkpoint is older."""
+    cached = run / "efficiency.json"
+    if cached.exists() and cached.stat().st_mtime > (run / "checkpoint.pt").stat().st_mtime:
+        found = json.loads(cached.read_text())
+        if (found["timing"] is not None or bench is None) and (found["rmse_m"] is not None or not score):
+            return found
+    result = measure_run(run, data, bench, score=score)
+    atomic_write_json(cached, result)
+    return result
+
+
+def measure_run(run: Path, data: Path, bench: BenchConfig | None, *, score: bool = True) -> dict:
     """RMSE on the whole test split (``score``), energy on 256 test samples, onnxruntime timings."""
     report = evaluate_run(run, data, EvalConfig()) if score else {"rmse_m": None, "rmse_avg_m": None,
                                                                    "samples": None}
