@@ -76,9 +76,12 @@ class Reference:
         t, row = self.t, self.r(rec, veh, f)
         if not np.isnan(t.a[row]):
             return float(t.a[row])
-        prev = self.r(rec, veh, f - 1)
-        nxt = self.r(rec, veh, f + 1)
-        p, n = (prev if prev is not None else row), (nxt if nxt is not None else row)
+        prev = self.r(rec, veh, f - 1)  # backward difference; forward at the track's first row
+        if prev is not None:
+            p, n = prev, row
+        else:
+            nxt = self.r(rec, veh, f + 1)
+            p, n = row, (nxt if nxt is not None else row)
         steps = (n - p)
         return 0.0 if steps == 0 else float((t.v[n] - t.v[p]) / (0.1 * steps))
 

@@ -93,7 +93,19 @@ def test_fill_acceleration_keeps_known_and_differences_unknown():
     start = np.array([0, 0, 0, 0, 4])
     end = np.array([4, 4, 4, 4, 5])                               # rows 0-3 one segment, 4 alone
     got = fill_acceleration(v, a, start, end, 0.1)
-    np.testing.assert_allclose(got, [10.0, 15.0, 7.0, 0.0, 0.0])
+    np.testing.assert_allclose(got, [10.0, 10.0, 7.0, 0.0, 0.0])
+
+
+def test_derived_acceleration_never_reads_a_later_row():
+    rng = np.random.default_rng(0)
+    v = 20 + rng.normal(size=12)
+    a = np.full(12, np.nan)
+    start, end = np.zeros(12, np.int64), np.full(12, 12)
+    base = fill_acceleration(v, a, start, end, 0.1)
+    for t in range(1, 11):  # change the speed after row t: rows 1..t must not move
+        later = v.copy()
+        later[t + 1:] += 5.0
+        np.testing.assert_array_equal(fill_acceleration(later, a, start, end, 0.1)[1:t + 1], base[1:t + 1])
 
 
 def test_feature_layouts_and_heading_wrap():

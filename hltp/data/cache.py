@@ -42,7 +42,8 @@ CACHE_FORMAT = 1          # bump when the on-disk layout changes (old caches bec
 # caches stay readable, but their key no longer matches, so a re-run rebuilds them.
 # 2: resampling keeps grid points on the samples at the edges of a gap.
 # 3: --lane-width gives x < 0 an unknown lane; lane -1 is never a lane-0 target's left lane.
-SAMPLE_RULES = 3
+# 4: an acceleration derived from speed is a backward difference (no look-ahead).
+SAMPLE_RULES = 4
 _HASH_CHUNK = 1 << 22
 
 

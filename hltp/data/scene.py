@@ -148,13 +148,16 @@ def fill_acceleration(v: np.ndarray, a: np.ndarray, seg_start: np.ndarray, seg_e
                       period_s: float) -> np.ndarray:
     """``a`` with unknown (NaN) values replaced by the speed's finite difference.
 
-    Central difference inside a segment, one-sided at its ends, 0 for a
-    single-row segment (the simulator and NGSIM give ``a``; the generic CSV
-    reader may not).
+    Backward difference ``(v[r] - v[r - 1]) / period``, so a row's acceleration never
+    reads a later row: a central difference would let the present step see the speed
+    0.1 s ahead. Forward at a segment's first row (never a sample's present: a sample
+    needs its whole history in the segment), 0 for a single-row segment (the simulator
+    and NGSIM give ``a``; the generic CSV reader may not).
     """
     rows = np.arange(len(v))
-    prev = np.maximum(rows - 1, seg_start)
-    nxt = np.minimum(rows + 1, seg_end - 1)
+    first = rows == seg_start
+    prev = np.where(first, rows, rows - 1)
+    nxt = np.where(first, np.minimum(rows + 1, seg_end - 1), rows)
     span = (nxt - prev) * period_s
     with np.errstate(invalid="ignore", divide="ignore"):
         diff = np.where(span > 0, (v[nxt] - v[prev]) / np.where(span > 0, span, 1), 0.0)
