@@ -150,7 +150,7 @@ def scene_batch(target_xy: Tensor, neighbour_xy: Tensor, neighbour_lane: Tensor,
     ``kinematics`` replaces the speeds, accelerations and headings derived
     from the positions (for checks against prepared data).
     """
-    b, t = target_xy.shape[0], target_xy.shape[1]
+    b = target_xy.shape[0]
     ref = target_xy[:, -1]                                       # (B, 2)
     hist = target_xy - ref[:, None]                              # (B, T, 2)
     nbr_hist, nbr_mask = grid_neighbours(neighbour_xy - ref[:, None, None], neighbour_lane,
