@@ -279,17 +279,24 @@ def _compare_spikes(report: VerifyReport, name: str, got: np.ndarray, want: np.n
         report.problems.append(f"{name}: {bad} spikes differ away from the threshold")
 
 
+def passes_checker(path: str | Path, report) -> bool:
+    """Run ``onnx.checker`` (full check) on ``path``; set ``report.checker``, or add the problem."""
+    import onnx
+
+    try:
+        onnx.checker.check_model(onnx.load(str(path)), full_check=True)
+    except Exception as e:  # onnx raises several checker error types
+        report.problems.append(f"onnx.checker: {e}")
+        return False
+    report.checker = True
+    return True
+
+
 def verify_onnx(model: nn.Module, path: str | Path, batch: TrajBatch, *, source: str = "synthetic",
                 tolerance: float = TOLERANCE) -> VerifyReport:
     """Check ``path`` with ``onnx.checker`` and compare onnxruntime with ``model`` on ``batch``."""
-    import onnx
-
     report = VerifyReport(checker=False, samples=len(batch), source=source, tolerance=tolerance)
-    try:
-        onnx.checker.check_model(onnx.load(str(path)), full_check=True)
-        report.checker = True
-    except Exception as e:  # onnx raises several checker error types
-        report.problems.append(f"onnx.checker: {e}")
+    if not passes_checker(path, report):
         return report
     session = ort_session(path)
     model = model.eval()
@@ -321,16 +328,10 @@ def verify_streaming(student: nn.Module, path: str | Path, batch: TrajBatch, *, 
     and the sequence model from ``hist``: ``batch`` must have them equal, as
     prepared data and :func:`~hltp_export.samples.synthetic_batch` do.
     """
-    import onnx
-
     from hltp_export.streaming import StudentStep, init_state
 
     report = VerifyReport(checker=False, samples=len(batch), source=source, tolerance=tolerance)
-    try:
-        onnx.checker.check_model(onnx.load(str(path)), full_check=True)
-        report.checker = True
-    except Exception as e:
-        report.problems.append(f"onnx.checker: {e}")
+    if not passes_checker(path, report):
         return report
     student = student.eval()
     session = ort_session(path)

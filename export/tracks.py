@@ -55,7 +55,7 @@ from hltp.data.grid import CELL_LENGTH_M, GRID_RANGE_M
 from hltp.data.scene import HEADING_MIN_STEP_M, KMH, VisualPoolingConfig
 from hltp_export.onnx import (ExportError, ExportReport, FlatPredictor, VerifyReport, _compare_float,
                               _compare_spikes, _graph_summary, _numpy, _onnx_export, _summary,
-                              ort_session)
+                              ort_session, passes_checker)
 from hltp_export.samples import model_hist_steps
 
 STEP_S = 0.2
@@ -264,14 +264,8 @@ def verify_tracks(model: nn.Module, path: str | Path, batch: TrajBatch, *, pooli
                   tolerance: float = 1e-5) -> TracksVerifyReport:
     """Check the tracks graph at ``path`` on ``batch`` (prepared samples where
     ``kinematics`` is given: their speeds, accelerations and headings per agent)."""
-    import onnx
-
     report = TracksVerifyReport(checker=False, samples=len(batch), source=source, tolerance=tolerance)
-    try:
-        onnx.checker.check_model(onnx.load(str(path)), full_check=True)
-        report.checker = True
-    except Exception as e:  # onnx raises several checker error types
-        report.problems.append(f"onnx.checker: {e}")
+    if not passes_checker(path, report):
         return report
     model = model.eval()
     steps = model_hist_steps(model, batch.hist_len)
