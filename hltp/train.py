@@ -17,8 +17,6 @@ and only rank 0 writes files.
 
 from __future__ import annotations
 
-import csv
-import io
 import time
 from pathlib import Path
 from typing import Any
@@ -30,7 +28,7 @@ from hltp import checkpoint as ck
 from hltp.data.loader import EpochBatches, iter_batches, subsample
 from hltp.distributed import DistEnv
 from hltp.errors import UserError
-from hltp.io import atomic_write_json, atomic_write_text
+from hltp.io import atomic_write_json, atomic_write_text, csv_text
 from hltp.metrics import MeanAccumulator, TrajectoryMetrics
 from hltp.precision import autocast
 from hltp.progress import progress, write
@@ -62,18 +60,6 @@ def param_groups(objective: nn.Module, lr: float) -> list[dict]:
     if own is not None:
         return own(lr)
     return [{"params": [p for p in objective.parameters() if p.requires_grad], "lr": lr}]
-
-
-def metrics_csv(history: list[dict[str, Any]]) -> str:
-    """The epoch rows as CSV, columns in order of first appearance."""
-    columns: list[str] = []
-    for row in history:
-        columns += [k for k in row if k not in columns]
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(history)
-    return buf.getvalue()
 
 
 def _tensorboard(run_dir: Path):
@@ -163,7 +149,7 @@ class Trainer:
             "global_step": self.global_step, "history": self.history, "ranks": ranks,
             "finished": finished,
         })
-        atomic_write_text(self.run_dir / ck.METRICS_NAME, metrics_csv(self.history))
+        atomic_write_text(self.run_dir / ck.METRICS_NAME, csv_text(self.history))
 
     def write_config(self) -> None:
         if self.env.is_main:

@@ -15,8 +15,6 @@ resolved config) and writes the three files atomically.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import shlex
 from dataclasses import dataclass, field
@@ -24,7 +22,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from hltp.experiments.stats import WITHIN_MARK, mean_std, within_spread
-from hltp.io import atomic_write_json, atomic_write_text
+from hltp.io import atomic_write_json, atomic_write_text, csv_text
 
 HORIZONS = ("1s", "2s", "3s", "4s", "5s")
 RMSE_COLUMNS = (*HORIZONS, "avg")
@@ -89,18 +87,6 @@ def spread_legend(seeds: int) -> str:
             "reference row within the seed spread (|Δ mean| ≤ sqrt(std_a² + std_b²)): not a result.")
 
 
-def _csv(rows: list[dict[str, Any]]) -> str:
-    columns: list[str] = []
-    for row in rows:
-        columns += [k for k in row if k not in columns]
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: ";".join(map(str, v)) if isinstance(v, list) else v for k, v in row.items()})
-    return buf.getvalue()
-
-
 def write_result(out: Path, result: ExperimentResult, record: dict[str, Any], argv: list[str]) -> list[Path]:
     """Write ``NAME.md``, ``NAME.csv`` and ``NAME.json`` of ``result`` under ``out``."""
     b, data = record["budget"], record["data"]
@@ -120,7 +106,9 @@ def write_result(out: Path, result: ExperimentResult, record: dict[str, Any], ar
     lines += [f"- {r['status']}: `{r['command']}`" for r in record["runs"]]
     md = out / f"{result.name}.md"
     atomic_write_text(md, "\n".join(lines).rstrip() + "\n")
-    atomic_write_text(out / f"{result.name}.csv", _csv(result.rows))
+    flat = [{k: ";".join(map(str, v)) if isinstance(v, list) else v for k, v in row.items()}
+            for row in result.rows]  # list cells (e.g. per-seed values) as one field
+    atomic_write_text(out / f"{result.name}.csv", csv_text(flat))
     atomic_write_json(out / f"{result.name}.json", {
         "experiment": result.name, "title": result.title, "available": result.available,
         "command": argv, "rows": result.rows, "notes": result.notes,
