@@ -96,7 +96,7 @@ def _runners(model: nn.Module, backend: str, onnx_path: Path | None, threads: in
         names = [i.name for i in session.get_inputs()]
 
         def make(batch):
-            batch = batch.last_steps(model_hist_steps(model, batch.hist_len))  # the graph's history
+            batch = batch.last_steps(model_hist_steps(model, batch.hist_steps))  # the graph's history
             feed = {n: t.numpy() for n, t in batch_inputs(batch).items() if n in names}
             return lambda: session.run(heads, feed)
         return make

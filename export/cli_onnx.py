@@ -103,8 +103,8 @@ def run(args: argparse.Namespace) -> int:
     except ExportError as e:
         print(f"hltp-export: error: {e}", file=sys.stderr)
         return 1
-    describe(fp32, loaded.kind, loaded.model, graph=graph, hist_len=batch.hist_len,
-             fut_len=batch.fut_len, pooling=pooling)
+    describe(fp32, loaded.kind, loaded.model, graph=graph, hist_steps=batch.hist_steps,
+             fut_steps=batch.fut_steps, pooling=pooling)
     print(f"wrote {report.path}: {loaded.kind}, opset {report.opset}, {report.size_bytes / 1e6:.2f} MB, "
           f"{report.seconds:.1f} s")
     print("inputs:  " + ", ".join(f"{k} {v}" for k, v in report.inputs.items()))
@@ -123,9 +123,9 @@ def run(args: argparse.Namespace) -> int:
     out = report.to_dict()
     if args.quantize:
         quantize_int8(fp32, args.out)
-        describe(args.out, loaded.kind, loaded.model, graph=graph, hist_len=batch.hist_len,
-                 fut_len=batch.fut_len, pooling=pooling, quantization="int8 dynamic (onnxruntime)")
-        window = batch.last_steps(model_hist_steps(loaded.model, batch.hist_len))
+        describe(args.out, loaded.kind, loaded.model, graph=graph, hist_steps=batch.hist_steps,
+                 fut_steps=batch.fut_steps, pooling=pooling, quantization="int8 dynamic (onnxruntime)")
+        window = batch.last_steps(model_hist_steps(loaded.model, batch.hist_steps))
         feed = tracks_inputs(window) if graph == "tracks" else batch_inputs(window)
         comparison = compare_graphs(fp32, args.out, {k: v.numpy() for k, v in feed.items()},
                                     None if source == "synthetic" else window.fut.numpy(),

@@ -152,11 +152,11 @@ def annotate(path: str | Path, metadata: dict[str, str], input_docs: dict[str, s
         f.write(proto.SerializeToString())
 
 
-def describe(path: str | Path, kind: str, model, *, graph: str, hist_len: int, fut_len: int,
+def describe(path: str | Path, kind: str, model, *, graph: str, hist_steps: int, fut_steps: int,
              pooling=None, quantization: str | None = None) -> dict[str, str]:
     """Annotate the exported graph of ``model`` at ``path`` (the ``hltp-export onnx`` hook).
 
-    ``hist_len``/``fut_len`` are those of the export's sample batch; the graph
+    ``hist_steps``/``fut_steps`` are those of the export's sample batch; the graph
     takes the model's own history of them. A tracks graph also records the
     visual-pooling config it builds H with (``hltp.pooling``), a quantized one how
     (``hltp.quantization``). Returns the metadata.
@@ -167,7 +167,7 @@ def describe(path: str | Path, kind: str, model, *, graph: str, hist_len: int, f
     from hltp_export.samples import model_hist_steps
 
     meta = graph_metadata(kind, to_dict(model.cfg), graph=graph,
-                          hist_steps=model_hist_steps(model, hist_len), fut_steps=fut_len)
+                          hist_steps=model_hist_steps(model, hist_steps), fut_steps=fut_steps)
     docs = None
     if graph == "tracks":
         from hltp_export.tracks import INPUT_DOCS as docs

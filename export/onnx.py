@@ -62,10 +62,10 @@ class FlatPredictor(nn.Module):
     Ground-truth fields the model must not read at inference are filled with zeros.
     """
 
-    def __init__(self, model: nn.Module, fut_len: int, multimodal: bool) -> None:
+    def __init__(self, model: nn.Module, fut_steps: int, multimodal: bool) -> None:
         super().__init__()
         self.model = model
-        self.fut_len = fut_len
+        self.fut_steps = fut_steps
         self.neurons = [n for n, _ in spiking_neurons(model)]
         heads = list(HEAD_NAMES) if multimodal else ["traj"]
         probes = [f"{kind}.{n}" for n in self.neurons for kind in ("spikes", "v_margin")]
@@ -74,7 +74,7 @@ class FlatPredictor(nn.Module):
     def forward(self, hist, nbr_hist, nbr_mask, visual, visual_weight, context, agent_mask):
         b = hist.shape[0]
         batch = TrajBatch(
-            hist=hist, fut=hist.new_zeros(b, self.fut_len, 2), fut_mask=hist.new_zeros(b, self.fut_len),
+            hist=hist, fut=hist.new_zeros(b, self.fut_steps, 2), fut_mask=hist.new_zeros(b, self.fut_steps),
             nbr_hist=nbr_hist, nbr_mask=nbr_mask, visual=visual, visual_weight=visual_weight,
             context=context, agent_mask=agent_mask,
             lat=torch.zeros(b, dtype=torch.long, device=hist.device),
@@ -181,7 +181,7 @@ def export_onnx(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *, 
     path.parent.mkdir(parents=True, exist_ok=True)
     model = model.eval()
     batch = repeat_to(sample_batch, max(2, len(sample_batch)))
-    batch = batch.last_steps(model_hist_steps(model, batch.hist_len))  # the model's own history
+    batch = batch.last_steps(model_hist_steps(model, batch.hist_steps))  # the model's own history
     dim = torch.export.Dim("batch", min=1)
     start = time.perf_counter()
     if streaming:
@@ -199,7 +199,7 @@ def export_onnx(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *, 
 
         with torch.no_grad():
             has_probs = model(batch.index(slice(0, 1))).lat_prob is not None
-        module = FlatPredictor(export_view(model), batch.fut_len, multimodal=has_probs)
+        module = FlatPredictor(export_view(model), batch.fut_steps, multimodal=has_probs)
         inputs = batch_inputs(batch)
         args, names = tuple(inputs.values()), list(inputs)
         dynamic = tuple({0: dim} for _ in names)
@@ -300,9 +300,9 @@ def verify_onnx(model: nn.Module, path: str | Path, batch: TrajBatch, *, source:
         return report
     session = ort_session(path)
     model = model.eval()
-    batch = batch.last_steps(model_hist_steps(model, batch.hist_len))
+    batch = batch.last_steps(model_hist_steps(model, batch.hist_steps))
     has_probs = any(o.name == "lat_prob" for o in session.get_outputs())
-    flat = FlatPredictor(model, batch.fut_len, multimodal=has_probs)
+    flat = FlatPredictor(model, batch.fut_steps, multimodal=has_probs)
     inputs = batch_inputs(batch)
     with torch.no_grad():
         want = dict(zip(flat.output_names, (_numpy(t) for t in flat(*inputs.values()))))
@@ -342,7 +342,7 @@ def verify_streaming(student: nn.Module, path: str | Path, batch: TrajBatch, *, 
     out_names = [o.name for o in session.get_outputs()]
     window = student.cfg.hist_steps
     steps = batch.last_steps(window)
-    flat = FlatPredictor(student, batch.fut_len, multimodal="lat_prob" in out_names)
+    flat = FlatPredictor(student, batch.fut_steps, multimodal="lat_prob" in out_names)
     with torch.no_grad():
         want = dict(zip(flat.output_names, (_numpy(t) for t in flat(*batch_inputs(batch).values()))))
     state = {k: _numpy(v) for k, v in init_state(student, len(batch)).items()}

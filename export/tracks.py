@@ -180,9 +180,9 @@ class TracksPredictor(nn.Module):
     """``forward(target_xy, neighbour_xy, neighbour_lane, neighbour_mask)`` -> the
     outputs of :class:`~hltp_export.onnx.FlatPredictor` (``traj``, ``lat_prob``, ...)."""
 
-    def __init__(self, model: nn.Module, fut_len: int, multimodal: bool, pooling: VisualPoolingConfig) -> None:
+    def __init__(self, model: nn.Module, fut_steps: int, multimodal: bool, pooling: VisualPoolingConfig) -> None:
         super().__init__()
-        self.flat = FlatPredictor(model, fut_len, multimodal)
+        self.flat = FlatPredictor(model, fut_steps, multimodal)
         self.pooling = pooling
         self.output_names = self.flat.output_names
 
@@ -216,8 +216,8 @@ def export_tracks(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *
     path.parent.mkdir(parents=True, exist_ok=True)
     model = model.eval()
     batch = repeat_to(sample_batch, max(2, len(sample_batch)))
-    batch = batch.last_steps(model_hist_steps(model, batch.hist_len))
-    module = TracksPredictor(export_view(model), batch.fut_len, _multimodal(model, batch), pooling)
+    batch = batch.last_steps(model_hist_steps(model, batch.hist_steps))
+    module = TracksPredictor(export_view(model), batch.fut_steps, _multimodal(model, batch), pooling)
     inputs = tracks_inputs(batch)
     bdim, ndim = torch.export.Dim("batch", min=1), torch.export.Dim("neighbours", min=1)
     dynamic = ({0: bdim}, {0: bdim, 1: ndim}, {0: bdim, 1: ndim}, {0: bdim, 1: ndim})
@@ -268,11 +268,11 @@ def verify_tracks(model: nn.Module, path: str | Path, batch: TrajBatch, *, pooli
     if not passes_checker(path, report):
         return report
     model = model.eval()
-    steps = model_hist_steps(model, batch.hist_len)
+    steps = model_hist_steps(model, batch.hist_steps)
     batch = batch.last_steps(steps)
     session = ort_session(path)
     out_names = [o.name for o in session.get_outputs()]
-    module = TracksPredictor(model, batch.fut_len, "lat_prob" in out_names, pooling)
+    module = TracksPredictor(model, batch.fut_steps, "lat_prob" in out_names, pooling)
     heads = [n for n in out_names if not n.startswith(("spikes.", "v_margin."))]
     inputs = tracks_inputs(batch)
     with torch.no_grad():

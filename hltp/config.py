@@ -34,6 +34,30 @@ from hltp.errors import UserError
 
 T = TypeVar("T")
 
+# Keys renamed since files were written with them, old name -> new name. Files on disk
+# (prepared manifests, run configs) are read through :func:`renamed_keys`; a TOML table
+# or ``--set`` item that still uses an old name is an error naming the new one.
+RENAMED_KEYS = {"hist_len": "hist_steps", "fut_len": "fut_steps"}
+
+
+def renamed_keys(data: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` with the old names of :data:`RENAMED_KEYS` under their new names.
+
+    >>> renamed_keys({"hist_len": 16, "fut_len": 25, "hash": "ab"})
+    {'hist_steps': 16, 'fut_steps': 25, 'hash': 'ab'}
+    """
+    return {RENAMED_KEYS.get(k, k): v for k, v in data.items()}
+
+
+def _unknown_keys(keys, names, prefix: str) -> UserError:
+    """The error for config keys ``keys`` that are not fields ``names``; a renamed key
+    says its new name."""
+    renamed = [f"{prefix}{k} is now {prefix}{RENAMED_KEYS[k]}" for k in sorted(keys)
+               if RENAMED_KEYS.get(k) in names]
+    hint = f" ({'; '.join(renamed)})" if renamed else ""
+    return UserError(f"config: unknown key(s) {', '.join(prefix + k for k in sorted(keys))}{hint}; "
+                     f"known: {', '.join(sorted(names))}")
+
 
 def to_dict(cfg: Any) -> dict[str, Any]:
     """A plain, TOML/JSON-friendly dict of a (nested) dataclass."""
@@ -99,10 +123,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = set(data) - names
     if unknown:
-        raise UserError(
-            f"config: unknown key(s) {', '.join(prefix + k for k in sorted(unknown))}; "
-            f"known: {', '.join(sorted(names))}"
-        )
+        raise _unknown_keys(unknown, names, prefix)
     kwargs = {k: _coerce(hints[k], v, prefix + k) for k, v in data.items()}
     return cls(**kwargs)
 
@@ -114,9 +135,7 @@ def merge(cfg: T, data: Mapping[str, Any], prefix: str = "") -> T:
     changes = {}
     for key, value in data.items():
         if key not in names:
-            raise UserError(
-                f"config: unknown key {prefix + key}; known: {', '.join(sorted(names))}"
-            )
+            raise _unknown_keys([key], names, prefix)
         current = getattr(cfg, key)
         if dataclasses.is_dataclass(current) and isinstance(value, Mapping):
             changes[key] = merge(current, value, prefix=f"{prefix}{key}.")

@@ -82,7 +82,7 @@ def evaluate(model: nn.Module, samples, *, batch_size: int = 1024, device: str |
     try:
         for batch in iter_batches(samples, batch_size, indices):
             if metrics is None:
-                metrics = TrajectoryMetrics(fut_len=batch.fut_len)
+                metrics = TrajectoryMetrics(fut_steps=batch.fut_steps)
             x = transform(batch) if transform else batch
             with autocast(device, precision):
                 pred = model(x.to(device))
@@ -182,7 +182,7 @@ def evaluate_baseline(kind: str, data_dir, cfg: EvalConfig) -> dict:
     if kind != "cv":
         raise UserError(f"unknown baseline {kind!r}; known: cv")
     manifest, _ = open_split(data_dir, cfg.split)
-    model = ConstantVelocity(fut_len=int(manifest.get("fut_len", 25)))
+    model = ConstantVelocity(fut_steps=int(manifest.get("fut_steps", 25)))
     return evaluate_model(model, "cv", data_dir, cfg, multimodal=False)
 
 

@@ -74,15 +74,15 @@ class _State:
 class TrajectoryMetrics:
     """Accumulates RMSE per step, minADE, minFDE, NLL and maneuver accuracy exactly."""
 
-    def __init__(self, fut_len: int = 25, horizons_s=HORIZONS_S,
+    def __init__(self, fut_steps: int = 25, horizons_s=HORIZONS_S,
                  period_s: float = FUTURE_PERIOD_S) -> None:
-        self.fut_len = fut_len
+        self.fut_steps = fut_steps
         self.horizons_s = tuple(horizons_s)
         self.steps = horizon_steps(horizons_s, period_s)
-        if max(self.steps) >= fut_len:
+        if max(self.steps) >= fut_steps:
             raise ValueError(f"horizon {max(horizons_s)} s needs {max(self.steps) + 1} future steps")
         z = lambda *s: torch.zeros(*s, dtype=torch.float64)  # noqa: E731
-        self.state = _State(z(fut_len), z(fut_len), z(()), z(()), z(()), z(()), z(3), z(()))
+        self.state = _State(z(fut_steps), z(fut_steps), z(()), z(()), z(()), z(()), z(3), z(()))
 
     @torch.no_grad()
     def update(self, pred: Prediction, fut: Tensor, fut_mask: Tensor,
@@ -104,7 +104,7 @@ class TrajectoryMetrics:
         valid = mask.sum(1)  # (B,)
         has = valid > 0
         ade = (dist * mask[:, None]).sum(-1) / valid.clamp_min(1)[:, None]  # (B, M)
-        last = (mask * torch.arange(1, self.fut_len + 1, dtype=torch.float64)).argmax(1)  # (B,)
+        last = (mask * torch.arange(1, self.fut_steps + 1, dtype=torch.float64)).argmax(1)  # (B,)
         fde = dist[torch.arange(len(last)), :, last]  # (B, M)
         s.ade_sum += ade.min(1).values[has].sum()
         s.fde_sum += fde.min(1).values[has].sum()

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hltp.config import apply_overrides, from_dict, merge, read_toml, to_dict, to_toml
+from hltp.config import apply_overrides, from_dict, merge, read_toml, renamed_keys, to_dict, to_toml
 from hltp.errors import UserError
 
 
@@ -118,7 +118,7 @@ class RunConfig:
     train: TrainConfig
     model: dict[str, Any]                                  # to_dict of the model config
     objective: dict[str, Any] = field(default_factory=dict)  # to_dict of the objective config
-    data: dict[str, Any] = field(default_factory=dict)     # dir, hash, hist_len, fut_len
+    data: dict[str, Any] = field(default_factory=dict)     # dir, hash, hist_steps, fut_steps
     teacher: dict[str, Any] = field(default_factory=dict)  # {"run": frozen teacher} or {"alone": True}
 
     def to_dict(self) -> dict[str, Any]:
@@ -135,16 +135,17 @@ class RunConfig:
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> "RunConfig":
+        """The config of ``config.json`` or a checkpoint; the one place that reads a run's
+        old key names (``data.hist_len``/``fut_len`` of runs from before the ``*_steps``
+        rename, :data:`hltp.config.RENAMED_KEYS`)."""
         return RunConfig(kind=d["kind"], train=from_dict(TrainConfig, d["train"]), model=d["model"],
-                         objective=d.get("objective", {}), data=d.get("data", {}),
+                         objective=d.get("objective", {}), data=renamed_keys(d.get("data", {})),
                          teacher=d.get("teacher", {}))
 
 
-def model_lengths(model_cfg: Any) -> tuple[int | None, int | None]:
-    """``(history steps, future steps)`` a model config declares (``None``: any)."""
-    hist = getattr(model_cfg, "hist_steps", getattr(model_cfg, "hist_len", None))
-    fut = getattr(model_cfg, "fut_steps", getattr(model_cfg, "fut_len", None))
-    return hist, fut
+def model_lengths(model_cfg: Any) -> tuple[int | None, int]:
+    """``(hist_steps, fut_steps)`` of a model config (history ``None``: all it is given)."""
+    return model_cfg.hist_steps, model_cfg.fut_steps
 
 
 def check_data_fits(manifest: dict, model_cfg: Any, where: str) -> None:
@@ -156,19 +157,19 @@ def check_data_fits(manifest: dict, model_cfg: Any, where: str) -> None:
     ...     hist_steps: int = 8
     ...     fut_steps: int = 25
     ...     n_lon: int = 2
-    >>> check_data_fits({"hist_len": 16, "fut_len": 25, "n_lon": 2}, M(), "data")
-    >>> check_data_fits({"hist_len": 16, "fut_len": 25, "n_lon": 3}, M(), "data")
+    >>> check_data_fits({"hist_steps": 16, "fut_steps": 25, "n_lon": 2}, M(), "data")
+    >>> check_data_fits({"hist_steps": 16, "fut_steps": 25, "n_lon": 3}, M(), "data")
     Traceback (most recent call last):
     ...
     hltp.errors.UserError: data: dataset has 3 longitudinal maneuver classes, the model 2; set model.n_lon=3 or prepare the data to match
     """
-    hist_len, fut_len = model_lengths(model_cfg)
-    d_hist, d_fut = manifest.get("hist_len"), manifest.get("fut_len")
-    if fut_len is not None and d_fut is not None and int(d_fut) != int(fut_len):
-        raise UserError(f"{where}: dataset has {d_fut} future steps, the model predicts {fut_len}; "
+    hist_steps, fut_steps = model_lengths(model_cfg)
+    d_hist, d_fut = manifest.get("hist_steps"), manifest.get("fut_steps")
+    if d_fut is not None and int(d_fut) != int(fut_steps):
+        raise UserError(f"{where}: dataset has {d_fut} future steps, the model predicts {fut_steps}; "
                         "prepare the data with the model's future length")
-    if hist_len is not None and d_hist is not None and int(d_hist) < int(hist_len):
-        raise UserError(f"{where}: dataset has {d_hist} history steps, the model needs {hist_len}")
+    if hist_steps is not None and d_hist is not None and int(d_hist) < int(hist_steps):
+        raise UserError(f"{where}: dataset has {d_hist} history steps, the model needs {hist_steps}")
     for name, what in (("n_lat", "lateral"), ("n_lon", "longitudinal")):
         mine, theirs = getattr(model_cfg, name, None), manifest.get(name)
         if mine is not None and theirs is not None and int(mine) != int(theirs):

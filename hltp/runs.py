@@ -82,7 +82,7 @@ class _Teacher:
 
 
 def _build_objective(registry, kind: str, objective_cfg, model: nn.Module, teacher_run: str | None,
-                     alone: bool, fut_len_check) -> tuple[nn.Module, _Teacher | None]:
+                     alone: bool, check_fits) -> tuple[nn.Module, _Teacher | None]:
     teacher = None
     if alone and (kind != "student" or teacher_run):
         raise UserError("--no-teacher trains a student alone: it takes no --teacher and only kind student")
@@ -92,7 +92,7 @@ def _build_objective(registry, kind: str, objective_cfg, model: nn.Module, teach
                             "or --no-teacher to train it alone without distillation")
         model_t, ckpt, teacher_cfg = ck.load_model(teacher_run, registry=registry,
                                                    expected_kind="teacher", role="--teacher")
-        fut_len_check(teacher_cfg)
+        check_fits(teacher_cfg)
         teacher = _Teacher(model_t, teacher_hash(model_t, ckpt["config"]["model"]))
     elif teacher_run:
         raise UserError(f"--teacher is only used when training a student, not a {kind}")
@@ -169,7 +169,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         raise UserError(f"{req.data}: dataset hash {manifest['hash']} differs from the one this run "
                         f"was trained on ({cfg.data['hash']})")
     cfg.data = {"dir": run_relative(req.data, out), "hash": manifest["hash"],
-                "hist_len": manifest.get("hist_len"), "fut_len": manifest.get("fut_len")}
+                "hist_steps": manifest.get("hist_steps"), "fut_steps": manifest.get("fut_steps")}
 
     train_set, val_set = data.split("train"), data.split("val")
     if len(train_set) == 0:

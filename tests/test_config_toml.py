@@ -14,6 +14,7 @@ from hltp import cli
 from hltp.checkpoint import save_checkpoint
 from hltp.config import to_dict
 from hltp.models.registry import build_model, default_config
+from hltp.run_config import RunConfig
 from hltp.runs import TrainRequest, train
 from hltp_export.runs import load_run
 
@@ -71,3 +72,12 @@ def test_a_run_folder_moved_with_its_data_still_finds_it(tmp_path):
     loaded = load_run(moved / "runs" / "s")
     assert loaded.data_dir is not None and loaded.data_dir.resolve() == (moved / "data").resolve()
     torch.testing.assert_close(next(loaded.model.parameters()).abs().sum() > 0, torch.tensor(True))
+
+
+def test_a_run_config_with_the_old_data_length_names_still_loads():
+    """Runs from before the *_steps rename stored data.hist_len/fut_len (RunConfig.from_dict)."""
+    old = {"kind": "student", "train": {"epochs": 2}, "model": {},
+           "data": {"dir": "../data", "hash": "ab", "hist_len": 16, "fut_len": 25}}
+    cfg = RunConfig.from_dict(old)
+    assert cfg.data == {"dir": "../data", "hash": "ab", "hist_steps": 16, "fut_steps": 25}
+    assert cfg.to_dict()["data"] == cfg.data

@@ -199,7 +199,27 @@ def test_batch_labels_and_counts_agree_with_manifest(scene_cache):
         b = s.batch(np.arange(len(s)))
         assert np.bincount(b.lat.numpy(), minlength=3).tolist() == [counts["lat"][k] for k in LAT_NAMES]
         assert np.bincount(b.lon.numpy(), minlength=2).tolist() == [counts["lon"][k] for k in LON_NAMES[:2]]
-    assert data.manifest["hist_len"] == 16 and data.manifest["fut_len"] == 25
+    assert data.manifest["hist_steps"] == 16 and data.manifest["fut_steps"] == 25
+
+
+def test_a_manifest_with_the_old_length_names_still_loads(scene_cache, tmp_path):
+    """Caches prepared before the *_steps rename say hist_len/fut_len (hltp.data.cache.current_manifest)."""
+    import json
+    import shutil
+
+    _, _, out = scene_cache
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    manifest = json.loads((old / "manifest.json").read_text())
+    manifest["hist_len"], manifest["fut_len"] = manifest.pop("hist_steps"), manifest.pop("fut_steps")
+    samples = manifest["config"]["samples"]
+    samples["hist_len"], samples["fut_len"] = samples.pop("hist_steps"), samples.pop("fut_steps")
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    data, new = open_prepared(old), open_prepared(out)
+    assert (data.hist_steps, data.fut_steps) == (new.hist_steps, new.fut_steps) == (16, 25)
+    assert data.manifest["config"] == new.manifest["config"]
+    batch, want = data.split("train").batch(np.arange(4)), new.split("train").batch(np.arange(4))
+    assert batch.hist_steps == 16 and torch.equal(batch.fut, want.fut)
 
 
 def test_sample_set_pickles_by_path(scene_cache):

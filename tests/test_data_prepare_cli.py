@@ -52,6 +52,7 @@ def test_cli_prepare_config_file_and_overrides(tmp_path, ngsim_file):
     (["--splits", "50,50"], "three"),
     (["--speed-thresholds", "0,30"], "one value per speed band"),
     (["--set", "samples.nope=1"], "unknown key"),
+    (["--set", "samples.hist_len=8"], "samples.hist_len is now samples.hist_steps"),
 ])
 def test_cli_prepare_bad_options_exit_2(tmp_path, ngsim_file, capsys, extra, message):
     args = ["prepare", "--format", "ngsim", "--input", str(ngsim_file), "--out", str(tmp_path / "p"),
@@ -59,6 +60,14 @@ def test_cli_prepare_bad_options_exit_2(tmp_path, ngsim_file, capsys, extra, mes
     assert hltp_main(args) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_prepare_names_the_new_key_of_a_renamed_toml_key(tmp_path, ngsim_file, capsys):
+    toml = tmp_path / "old.toml"
+    toml.write_text("[samples]\nfut_len = 20\n")
+    assert hltp_main(["prepare", "--format", "ngsim", "--input", str(ngsim_file), "--out",
+                      str(tmp_path / "p"), "--no-progress", "--config", str(toml)]) == 2
+    assert "samples.fut_len is now samples.fut_steps" in capsys.readouterr().err
 
 
 def test_cli_prepare_refuses_a_foreign_out_folder(tmp_path, ngsim_file, capsys):

@@ -51,8 +51,8 @@ class HistoryLengthProbe(nn.Module):
         self.seen: list[int] = []
 
     def forward(self, batch: TrajBatch) -> Prediction:
-        self.seen.append(batch.hist_len)
-        traj = torch.zeros(len(batch), 1, batch.fut_len, 5)
+        self.seen.append(batch.hist_steps)
+        traj = torch.zeros(len(batch), 1, batch.fut_steps, 5)
         traj[..., 2:4] = 1.0
         return Prediction(traj, None, None)
 

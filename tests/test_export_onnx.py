@@ -74,7 +74,7 @@ def test_export_verifies_on_new_batches(exported) -> None:
 def test_batch_axis_is_dynamic(exported, batch_size: int) -> None:
     _, model, path, _ = exported
     batch = synthetic_batch(batch_size, seed=7)
-    batch = batch.last_steps(model_hist_steps(model, batch.hist_len))  # what the graph takes
+    batch = batch.last_steps(model_hist_steps(model, batch.hist_steps))  # what the graph takes
     session = ort_session(path)
     feed = {i.name: getattr(batch, i.name).numpy() for i in session.get_inputs()}
     traj = session.run(["traj"], feed)[0]
@@ -197,7 +197,7 @@ def test_features_graph_carries_metadata_and_docs(exported) -> None:
     from hltp_export.metadata import describe
 
     kind, model, path, _ = exported
-    meta = describe(path, kind, model, graph="features", hist_len=16, fut_len=25)
+    meta = describe(path, kind, model, graph="features", hist_steps=16, fut_steps=25)
     proto = onnx.load(str(path))
     assert {p.key: p.value for p in proto.metadata_props} == meta
     assert meta["history_steps"] == ("8" if kind == "student" else "16")

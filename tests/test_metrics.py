@@ -13,17 +13,17 @@ from hltp.metrics import MeanAccumulator, TrajectoryMetrics, horizon_steps
 from hltp.models.output import Prediction
 
 
-def random_prediction(n: int, *, seed: int = 0, n_lat: int = 3, n_lon: int = 2, fut_len: int = 25):
+def random_prediction(n: int, *, seed: int = 0, n_lat: int = 3, n_lon: int = 2, fut_steps: int = 25):
     g = torch.Generator().manual_seed(seed)
     m = n_lat * n_lon
-    traj = torch.empty(n, m, fut_len, 5, dtype=torch.float64)
-    traj[..., :2] = 3.0 * torch.randn(n, m, fut_len, 2, generator=g, dtype=torch.float64)
-    traj[..., 2:4] = 0.5 + torch.rand(n, m, fut_len, 2, generator=g, dtype=torch.float64)
-    traj[..., 4] = 0.9 * (2 * torch.rand(n, m, fut_len, generator=g, dtype=torch.float64) - 1)
+    traj = torch.empty(n, m, fut_steps, 5, dtype=torch.float64)
+    traj[..., :2] = 3.0 * torch.randn(n, m, fut_steps, 2, generator=g, dtype=torch.float64)
+    traj[..., 2:4] = 0.5 + torch.rand(n, m, fut_steps, 2, generator=g, dtype=torch.float64)
+    traj[..., 4] = 0.9 * (2 * torch.rand(n, m, fut_steps, generator=g, dtype=torch.float64) - 1)
     lat = torch.softmax(torch.randn(n, n_lat, generator=g, dtype=torch.float64), 1)
     lon = torch.softmax(torch.randn(n, n_lon, generator=g, dtype=torch.float64), 1)
-    fut = 3.0 * torch.randn(n, fut_len, 2, generator=g, dtype=torch.float64)
-    mask = (torch.rand(n, fut_len, generator=g) > 0.2).double()
+    fut = 3.0 * torch.randn(n, fut_steps, 2, generator=g, dtype=torch.float64)
+    mask = (torch.rand(n, fut_steps, generator=g) > 0.2).double()
     mask[0] = 1.0
     lat_gt = torch.randint(0, n_lat, (n,), generator=g)
     lon_gt = torch.randint(0, n_lon, (n,), generator=g)

@@ -26,7 +26,7 @@ def datasets(tmp_path_factory):
     assert cli.main(["prepare", "--format", "ngsim", "--input", str(root / "sim"), "--out",
                      str(root / "prep"), "--no-progress"]) == 0
     assert cli.main(["prepare", "--format", "ngsim", "--input", str(root / "sim"), "--out",
-                     str(root / "prep20"), "--set", "samples.fut_len=20", "--no-progress"]) == 0
+                     str(root / "prep20"), "--set", "samples.fut_steps=20", "--no-progress"]) == 0
     return root
 
 

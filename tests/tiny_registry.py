@@ -112,11 +112,11 @@ class MemoryData:
     """PreparedData-like: ``.manifest`` and ``.split(name)`` over synthetic samples."""
 
     def __init__(self, n_train: int = 96, n_val: int = 40, n_test: int = 40, seed: int = 0,
-                 hist_len: int = 16, fut_len: int = 25) -> None:
+                 hist_steps: int = 16, fut_steps: int = 25) -> None:
         sizes = {"train": n_train, "val": n_val, "test": n_test}
-        self.manifest = {"hash": f"memory-{seed}-{n_train}-{n_val}-{n_test}", "hist_len": hist_len,
-                         "fut_len": fut_len, "splits": sizes, "config": {}}
-        self._splits = {name: MemorySampleSet(random_batch(n, hist_steps=hist_len, fut_steps=fut_len,
+        self.manifest = {"hash": f"memory-{seed}-{n_train}-{n_val}-{n_test}", "hist_steps": hist_steps,
+                         "fut_steps": fut_steps, "splits": sizes, "config": {}}
+        self._splits = {name: MemorySampleSet(random_batch(n, hist_steps=hist_steps, fut_steps=fut_steps,
                                                            seed=seed + i))
                         for i, (name, n) in enumerate(sizes.items())}
 

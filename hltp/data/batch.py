@@ -62,11 +62,11 @@ class TrajBatch:
         return self.hist.shape[0]
 
     @property
-    def hist_len(self) -> int:
+    def hist_steps(self) -> int:
         return self.hist.shape[1]
 
     @property
-    def fut_len(self) -> int:
+    def fut_steps(self) -> int:
         return self.fut.shape[1]
 
     def to(self, device: torch.device | str) -> "TrajBatch":
@@ -85,8 +85,8 @@ class TrajBatch:
 
         The student sees ``last_steps(8)``: 1.5 s of history.
         """
-        if not 1 <= n <= self.hist_len:
-            raise ValueError(f"last_steps: n must be in 1..{self.hist_len}, got {n}")
+        if not 1 <= n <= self.hist_steps:
+            raise ValueError(f"last_steps: n must be in 1..{self.hist_steps}, got {n}")
         changes = {}
         for name, axis in HISTORY_FIELDS.items():
             t = getattr(self, name)

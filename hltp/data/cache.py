@@ -34,6 +34,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Iterator
 
+from hltp.config import renamed_keys
 from hltp.errors import UserError
 
 MANIFEST = "manifest.json"
@@ -72,14 +73,33 @@ def cache_key(inputs: list[dict[str, Any]], config: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
+def current_manifest(manifest: dict[str, Any]) -> dict[str, Any]:
+    """``manifest`` with today's key names: the one place that reads a manifest's old names.
+
+    Caches prepared before the ``*_steps`` rename say ``hist_len``/``fut_len`` at the
+    top and in ``config.samples`` (:data:`hltp.config.RENAMED_KEYS`). They load as they
+    are; their stored hash was taken over the old names, so ``hltp prepare`` over such a
+    folder rebuilds it once, as after a :data:`SAMPLE_RULES` bump.
+    """
+    manifest = renamed_keys(manifest)
+    samples = manifest.get("config", {}).get("samples")
+    if samples is not None:
+        manifest["config"] = {**manifest["config"], "samples": renamed_keys(samples)}
+    return manifest
+
+
 def read_manifest(folder: Path) -> dict[str, Any] | None:
-    """The manifest of a complete cache at ``folder``, or None if there is none."""
+    """The manifest of a complete cache at ``folder`` (:func:`current_manifest`), or None
+    if there is none."""
     try:
-        return json.loads((Path(folder) / MANIFEST).read_text())
+        manifest = json.loads((Path(folder) / MANIFEST).read_text())
     except FileNotFoundError:
         return None
     except (json.JSONDecodeError, UnicodeDecodeError):
         raise UserError(f"{Path(folder) / MANIFEST}: corrupt manifest (not JSON)") from None
+    if not isinstance(manifest, dict):
+        raise UserError(f"{Path(folder) / MANIFEST}: corrupt manifest (not a JSON object)")
+    return current_manifest(manifest)
 
 
 def check_output_folder(folder: Path, flag: str = "--out") -> None:

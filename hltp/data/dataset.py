@@ -2,7 +2,7 @@
 
 Layout of a folder written by ``hltp prepare`` (``hltp.data.prepare``)::
 
-    manifest.json          inputs and hashes, config, counts, "hash", "hist_len", ...
+    manifest.json          inputs and hashes, config, counts, "hash", "hist_steps", ...
     tracks/xy.npy          (N, 2) float32 x lateral, y longitudinal, metres, 10 Hz rows
     tracks/v.npy a.npy     (N,) float32 speed m/s, acceleration m/s^2
     tracks/heading.npy     (N,) float32 heading from position increments, rad
@@ -163,12 +163,12 @@ class PreparedData:
         return tuple(n for n in SPLIT_NAMES if n in self.manifest["splits"])
 
     @property
-    def hist_len(self) -> int:
-        return int(self.manifest["hist_len"])
+    def hist_steps(self) -> int:
+        return int(self.manifest["hist_steps"])
 
     @property
-    def fut_len(self) -> int:
-        return int(self.manifest["fut_len"])
+    def fut_steps(self) -> int:
+        return int(self.manifest["fut_steps"])
 
     def split(self, name: str) -> SampleSet:
         if name not in self.manifest["splits"]:

@@ -249,7 +249,7 @@ def prepare_tracks(tracks: Tracks, preset: PresetSamples | None, out: str | Path
         timings = {**(timings or {}), "samples_and_write": time.perf_counter() - t0}
         manifest.update({
             "format": CACHE_FORMAT, "hash": key, "inputs": inputs, "config": config,
-            "hist_len": cfg.samples.hist_len, "fut_len": cfg.samples.fut_len,
+            "hist_steps": cfg.samples.hist_steps, "fut_steps": cfg.samples.fut_steps,
             "split_percent": list(cfg.splits.percent),
             "read_report": report.to_dict() if report is not None else None,
             "timings_s": {k: round(v, 3) for k, v in timings.items()},

@@ -45,30 +45,30 @@ from hltp.errors import UserError
 class SampleConfig:
     """Windows of a sample, in 5 Hz points and 10 Hz frames."""
 
-    hist_len: int = 16              # history points incl. the present (3 s at 5 Hz)
-    fut_len: int = 25               # future points (5 s at 5 Hz)
+    hist_steps: int = 16              # history points incl. the present (3 s at 5 Hz)
+    fut_steps: int = 25               # future points (5 s at 5 Hz)
     step_frames: int = 2            # 10 Hz frames per window point (CS-LSTM d_s)
     require_full_future: bool = True  # False: CS-LSTM's partial futures via fut_mask
 
     @property
     def hist_frames(self) -> int:
         """Frames between the first history point and the present (30)."""
-        return (self.hist_len - 1) * self.step_frames
+        return (self.hist_steps - 1) * self.step_frames
 
     @property
     def fut_frames(self) -> int:
         """Frames between the present and the last future point (50)."""
-        return self.fut_len * self.step_frames
+        return self.fut_steps * self.step_frames
 
 
 def history_offsets(cfg: SampleConfig) -> np.ndarray:
     """Row offsets of the history points from the present, oldest first, 0 last."""
-    return cfg.step_frames * (np.arange(cfg.hist_len) - (cfg.hist_len - 1))
+    return cfg.step_frames * (np.arange(cfg.hist_steps) - (cfg.hist_steps - 1))
 
 
 def future_offsets(cfg: SampleConfig) -> np.ndarray:
     """Row offsets of the future points from the present (2, 4, ..., 50)."""
-    return cfg.step_frames * np.arange(1, cfg.fut_len + 1)
+    return cfg.step_frames * np.arange(1, cfg.fut_steps + 1)
 
 
 def segment_bounds(recording: np.ndarray, vehicle: np.ndarray,
@@ -95,9 +95,9 @@ def has_full_history(rows: np.ndarray, seg_start: np.ndarray, cfg: SampleConfig)
 
 
 def future_available(rows: np.ndarray, seg_end: np.ndarray, cfg: SampleConfig) -> np.ndarray:
-    """How many of the ``fut_len`` future points exist in each row's segment."""
+    """How many of the ``fut_steps`` future points exist in each row's segment."""
     ahead = seg_end[rows] - 1 - rows
-    return np.minimum(cfg.fut_len, ahead // cfg.step_frames)
+    return np.minimum(cfg.fut_steps, ahead // cfg.step_frames)
 
 
 def sample_rows(seg_start: np.ndarray, seg_end: np.ndarray,
@@ -108,7 +108,7 @@ def sample_rows(seg_start: np.ndarray, seg_end: np.ndarray,
     """
     rows = np.arange(len(seg_start))
     avail = future_available(rows, seg_end, cfg)
-    need = cfg.fut_len if cfg.require_full_future else 1
+    need = cfg.fut_steps if cfg.require_full_future else 1
     keep = has_full_history(rows, seg_start, cfg) & (avail >= need)
     return rows[keep], avail[keep]
 

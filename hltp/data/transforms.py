@@ -31,15 +31,15 @@ STEP_S = 0.2                                   # one 5 Hz history step
 MISSING_SECONDS = (0.4, 0.8, 1.2, 1.6, 2.0, 2.4)  # the paper's t_m values
 
 
-def missing_steps(seconds: float, hist_len: int) -> range:
+def missing_steps(seconds: float, hist_steps: int) -> range:
     """The history step indices that ``seconds`` of missing data remove."""
     n = round(seconds / STEP_S)
     if seconds < 0 or abs(n * STEP_S - seconds) > 1e-6:
         raise UserError(f"--missing {seconds}: must be a non-negative multiple of {STEP_S} s")
-    if n > hist_len - 2:
-        raise UserError(f"--missing {seconds}: at most {(hist_len - 2) * STEP_S:.1f} s of a "
-                        f"{hist_len}-step history can be missing (the first point and the present stay)")
-    return range(hist_len - 1 - n, hist_len - 1)
+    if n > hist_steps - 2:
+        raise UserError(f"--missing {seconds}: at most {(hist_steps - 2) * STEP_S:.1f} s of a "
+                        f"{hist_steps}-step history can be missing (the first point and the present stay)")
+    return range(hist_steps - 1 - n, hist_steps - 1)
 
 
 def _fill_gap(t: torch.Tensor, axis: int, gap: range) -> torch.Tensor:
@@ -56,7 +56,7 @@ def _fill_gap(t: torch.Tensor, axis: int, gap: range) -> torch.Tensor:
 
 def with_missing(batch: TrajBatch, seconds: float) -> TrajBatch:
     """``batch`` with ``seconds`` of history before the present linearly interpolated."""
-    gap = missing_steps(seconds, batch.hist_len)
+    gap = missing_steps(seconds, batch.hist_steps)
     if len(gap) == 0:
         return batch
     changes = {name: _fill_gap(getattr(batch, name), axis, gap) for name, axis in HISTORY_FIELDS.items()}

@@ -11,7 +11,7 @@ uncertainty model, so its NLL says nothing and is not reported for it).
 >>> import torch
 >>> from hltp.data.batch import TrajBatch
 >>> hist = torch.tensor([[[0.0, -2.0], [0.1, -1.0], [0.0, 0.0]]])  # (1, 3, 2)
->>> ConstantVelocity(fut_len=3).predict_means(hist)[0, 0]  # (T_f, 2)
+>>> ConstantVelocity(fut_steps=3).predict_means(hist)[0, 0]  # (T_f, 2)
 tensor([[-0.1000,  1.0000],
         [-0.2000,  2.0000],
         [-0.3000,  3.0000]])
@@ -29,9 +29,9 @@ from hltp.models.output import Prediction
 class ConstantVelocity(nn.Module):
     """Predicts ``p_0 + k * (p_0 - p_{-1})``; no parameters."""
 
-    def __init__(self, fut_len: int = 25, sigma_m: float = 1.0) -> None:
+    def __init__(self, fut_steps: int = 25, sigma_m: float = 1.0) -> None:
         super().__init__()
-        self.fut_len = fut_len
+        self.fut_steps = fut_steps
         self.sigma_m = sigma_m
 
     def predict_means(self, hist: Tensor) -> Tensor:
@@ -39,7 +39,7 @@ class ConstantVelocity(nn.Module):
         if hist.shape[1] < 2:
             raise ValueError("constant velocity needs at least 2 history points")
         step = hist[:, -1] - hist[:, -2]  # (B, 2) displacement per 0.2 s
-        k = torch.arange(1, self.fut_len + 1, dtype=hist.dtype, device=hist.device)  # (T_f,)
+        k = torch.arange(1, self.fut_steps + 1, dtype=hist.dtype, device=hist.device)  # (T_f,)
         means = hist[:, -1, None, :] + k[None, :, None] * step[:, None, :]  # (B, T_f, 2)
         return means[:, None]  # (B, 1, T_f, 2)
 

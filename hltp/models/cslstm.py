@@ -113,7 +113,7 @@ class CSLSTM(nn.Module):
 
     def encode(self, batch: TrajBatch) -> Tensor:
         """(B, soc_embedding_size + dyn_embedding_size): social and own-history encoding."""
-        n = min(self.cfg.hist_steps, batch.hist_len)
+        n = min(self.cfg.hist_steps, batch.hist_steps)
         hist = batch.hist[:, -n:]               # (B, T_h, 2)
         nbr_hist = batch.nbr_hist[:, :, -n:]    # (B, G, T_h, 2)
         hist_enc = self.act(self.dyn_emb(self.encode_tracks(hist)))        # (B, dyn)

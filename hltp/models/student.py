@@ -110,9 +110,9 @@ class Student(nn.Module):
 
     def encode(self, batch: TrajBatch) -> Tensor:
         """(B, E) encoding of the last ``hist_steps`` steps of ``batch``."""
-        if batch.hist_len < self.cfg.hist_steps:
+        if batch.hist_steps < self.cfg.hist_steps:
             raise ValueError(f"student needs {self.cfg.hist_steps} history steps, "
-                             f"the batch has {batch.hist_len}")
+                             f"the batch has {batch.hist_steps}")
         batch = batch.last_steps(self.cfg.hist_steps)
         visual = pooled_visual(batch.visual, batch.visual_weight, batch.agent_mask,
                                use_weight=self.cfg.visual_pooling)  # (B, A, T, 4)

@@ -102,9 +102,9 @@ class Teacher(nn.Module):
     def encode(self, batch: TrajBatch) -> tuple[Tensor, dict[str, Tensor], Tensor | None]:
         """(fused hidden state (B, V) or (B, Q * V), aux, drift (B, 2) or None) of ``batch``."""
         if self.cfg.hist_steps is not None:
-            if batch.hist_len < self.cfg.hist_steps:
+            if batch.hist_steps < self.cfg.hist_steps:
                 raise ValueError(f"teacher needs {self.cfg.hist_steps} history steps, "
-                                 f"the batch has {batch.hist_len}")
+                                 f"the batch has {batch.hist_steps}")
             batch = batch.last_steps(self.cfg.hist_steps)
         visual = pooled_visual(batch.visual, batch.visual_weight, batch.agent_mask,
                                use_weight=self.cfg.visual_pooling)  # (B, A, T, 4)
