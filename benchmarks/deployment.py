@@ -28,7 +28,7 @@ from pathlib import Path
 import torch
 
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
-from hltp_energy.latency import BenchConfig, benchmark, format_bench
+from hltp_export.latency import BenchConfig, benchmark, format_bench
 from hltp_energy.report import EnergyConfig, estimate_energy, markdown_table
 from hltp_export.runs import load_run
 from hltp_export.samples import sample_batch

@@ -37,7 +37,7 @@ from hltp.checkpoint import load_checkpoint
 from hltp.evaluate import EvalConfig, evaluate_run
 from hltp.io import atomic_write_json, atomic_write_text
 from hltp.runs import TrainRequest, train
-from hltp_energy.latency import BenchConfig, benchmark
+from hltp_export.latency import BenchConfig, benchmark
 from hltp_energy.report import EnergyConfig, estimate_energy
 from hltp_export.runs import load_run
 from hltp_export.samples import data_batch

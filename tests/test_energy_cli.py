@@ -14,7 +14,7 @@ from hltp.cli import main
 from hltp.config import to_dict
 from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig
-from hltp_energy.latency import time_calls
+from hltp_export.latency import time_calls
 from hltp_export.onnx import export_onnx
 from hltp_export.samples import synthetic_batch
 

@@ -126,10 +126,10 @@ def test_fasnn_imports_nothing_of_the_application():
     assert not any(offenders.values()), {m: d for m, d in offenders.items() if d}
 
 
-def test_energy_counter_imports_nothing_of_hltp():
-    # hltp_energy counts and prices any torch model; only its latency module still
-    # reaches the exporter (hltp_export), for the ONNX backend.
-    offenders = {m: sorted(d for d in deps if d == "hltp" or d.startswith("hltp."))
+def test_energy_counter_imports_nothing_of_the_application():
+    # hltp_energy counts and prices any torch model; timing exported graphs (latency) lives
+    # with the exporter, in hltp_export.
+    offenders = {m: sorted(d for d in deps if d.split(".")[0] in ("hltp", "hltp_export"))
                  for m, deps in GRAPH.items() if m.startswith("hltp_energy")}
     assert not any(offenders.values()), {m: d for m, d in offenders.items() if d}
 

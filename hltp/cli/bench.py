@@ -22,7 +22,7 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def bench_config(args: argparse.Namespace):
-    from hltp_energy.latency import BACKENDS, BenchConfig
+    from hltp_export.latency import BACKENDS, BenchConfig
 
     backends = tuple(b.strip() for b in args.backends.split(",") if b.strip())
     unknown = [b for b in backends if b not in BACKENDS]
@@ -54,7 +54,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hltp.io import atomic_write_json
-    from hltp_energy.latency import benchmark, format_bench
+    from hltp_export.latency import benchmark, format_bench
     from hltp_export.runs import load_run
     from hltp_export.samples import sample_batch
 

@@ -44,7 +44,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from hltp.cli.bench import bench_config
     from hltp.io import atomic_write_json
-    from hltp_energy.latency import benchmark, format_bench
+    from hltp_export.latency import benchmark, format_bench
     from hltp_energy.presets import get_preset
     from hltp_energy.report import EnergyConfig, estimate_energy, layer_table, markdown_table, summary_lines
     from hltp_export.runs import load_run

@@ -16,7 +16,7 @@ from typing import Any
 from hltp import checkpoint as ck
 from hltp.experiments.budget import MeasureConfig
 from hltp.io import atomic_write_json
-from hltp_energy.latency import BenchConfig, benchmark
+from hltp_export.latency import BenchConfig, benchmark
 from hltp_energy.report import EnergyConfig, estimate_energy
 from hltp_export.runs import load_run
 from hltp_export.samples import data_batch

@@ -26,6 +26,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from hltp_export.onnx import HEAD_NAMES, batch_inputs, export_onnx, ort_session
+from hltp_export.samples import model_hist_steps, repeat_to
+
 BACKENDS = ("eager", "compile", "onnxruntime")
 
 
@@ -77,9 +80,6 @@ def _throughput(t: Timing, batch: int) -> dict[str, float]:
 
 def _runners(model: nn.Module, backend: str, onnx_path: Path | None, threads: int) -> Callable:
     """``make(batch) -> call`` for one backend."""
-    from hltp_export.onnx import HEAD_NAMES, batch_inputs, ort_session
-    from hltp_export.samples import model_hist_steps
-
     if backend == "eager":
         def make(batch):
             return lambda: model(batch)
@@ -110,9 +110,6 @@ def benchmark(model: nn.Module, sample, cfg: BenchConfig | None = None, *,
     ``onnx_path`` is an exported graph of this model (see ``hltp-export onnx``);
     without one the model is exported to a temporary file first.
     """
-    from hltp_export.onnx import export_onnx
-    from hltp_export.samples import repeat_to
-
     cfg = cfg or BenchConfig()
     if cfg.threads is not None:
         torch.set_num_threads(cfg.threads)
