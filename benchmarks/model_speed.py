@@ -1,7 +1,7 @@
 """Training and inference speed of the teacher, the student and CS-LSTM on CPU.
 
 Per model (registry defaults, random-but-valid batches from
-``tests/model_batches.py``), prints:
+``hltp.data.synthetic``), prints:
 
 - ``train``: samples/s of one training step at ``--batch`` (objective forward,
   backward, Adam step), the supervised objective of ``build_objective``;
@@ -33,25 +33,19 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import tempfile
 import time
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from model_batches import random_batch  # noqa: E402
-
-from synthetic_batches import MemorySampleSet  # noqa: E402
-
-from hltp.distributed import DistEnv  # noqa: E402
-from hltp_energy.counts import count_operations  # noqa: E402
-from hltp.models.registry import MODEL_KINDS, build_model, default_config  # noqa: E402
-from hltp.objective_registry import build_objective  # noqa: E402
-from hltp.teacher_cache import taught_split  # noqa: E402
+from hltp.data.synthetic import MemorySampleSet, synthetic_batch
+from hltp.distributed import DistEnv
+from hltp.models.registry import MODEL_KINDS, build_model, default_config
+from hltp.objective_registry import build_objective
+from hltp.teacher_cache import taught_split
+from hltp_energy.counts import count_operations
 
 KDM = "student-kdm"  # the student trained by distillation from a teacher
 KDM_CACHED = "student-kdm-cached"  # the same, the teacher's outputs read from its cache
@@ -78,7 +72,7 @@ def measure(kind: str, batch_size: int, warmup: int, repeats: int) -> dict[str, 
     model = build_model(model_kind, default_config(model_kind))
     objective = build_objective(model_kind, model, teacher=teacher)
     optimizer = torch.optim.Adam([p for p in objective.parameters() if p.requires_grad], lr=1e-4)
-    batch, single = random_batch(batch_size), random_batch(1, seed=1)
+    batch, single = synthetic_batch(batch_size), synthetic_batch(1, seed=1)
     samples, idx = MemorySampleSet(batch), np.arange(batch_size)
     workdir = tempfile.TemporaryDirectory()
     if kind == KDM_CACHED:
@@ -120,7 +114,7 @@ def train_flops_per_sample(kind: str, batch_size: int) -> float:
     torch.manual_seed(0)
     model = build_model(kind, default_config(kind))
     objective = build_objective(kind, model).train()
-    macs = count_operations(objective, random_batch(batch_size), samples=batch_size).total().macs
+    macs = count_operations(objective, synthetic_batch(batch_size), samples=batch_size).total().macs
     return 6.0 * macs / batch_size
 
 

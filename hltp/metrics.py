@@ -38,14 +38,14 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from hltp.data.batch import STEP_S
 from hltp.losses import mixture_nll
 from hltp.models.output import Prediction
 
-FUTURE_PERIOD_S = 0.2  # future points are 5 Hz
 HORIZONS_S = (1, 2, 3, 4, 5)
 
 
-def horizon_steps(horizons_s=HORIZONS_S, period_s: float = FUTURE_PERIOD_S) -> list[int]:
+def horizon_steps(horizons_s=HORIZONS_S, period_s: float = STEP_S) -> list[int]:
     """0-based future-step index of each horizon: 1 s at 5 Hz is step 4 (the 5th point)."""
     return [round(h / period_s) - 1 for h in horizons_s]
 
@@ -75,7 +75,7 @@ class TrajectoryMetrics:
     """Accumulates RMSE per step, minADE, minFDE, NLL and maneuver accuracy exactly."""
 
     def __init__(self, fut_steps: int = 25, horizons_s=HORIZONS_S,
-                 period_s: float = FUTURE_PERIOD_S) -> None:
+                 period_s: float = STEP_S) -> None:
         self.fut_steps = fut_steps
         self.horizons_s = tuple(horizons_s)
         self.steps = horizon_steps(horizons_s, period_s)

@@ -15,7 +15,7 @@ from hltp import losses
 from hltp.distill import KDMConfig, KDMDistiller, kdm_total
 from hltp.models.cslstm import CSLSTM, CSLSTMConfig
 from hltp.objectives import LossConfig
-from model_batches import random_batch
+from hltp.data.synthetic import synthetic_batch
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 SMALL = dict(encoder_size=16, decoder_size=16, soc_conv_depth=8, conv_3x1_depth=4)
@@ -45,7 +45,7 @@ def test_kdm_total_matches_hand_computation():
 
 def test_distiller_total_is_kdm_of_its_parts():
     obj = _pair(init_log_var=(0.3, -0.2, 0.5, -0.7))
-    batch = random_batch(6, seed=1)
+    batch = synthetic_batch(6, seed=1)
     out = obj(batch)
     with torch.no_grad():
         s, t = obj.model(batch), obj.teacher(batch)
@@ -71,7 +71,7 @@ def test_distiller_total_is_kdm_of_its_parts():
 def test_fixed_weights_ablation_sums_the_four_losses():
     obj = _pair(learned=False)
     assert obj.log_var is None and "log_var" not in obj.state_dict()
-    out = obj(random_batch(4, seed=2))
+    out = obj(synthetic_batch(4, seed=2))
     parts = sum(out.terms[k] for k in ("stu_traj", "stu_man", "dis_traj", "dis_man"))
     assert out.total.item() == pytest.approx(parts.item(), rel=1e-6)
     assert out.terms["w_s"].item() == 1.0
@@ -99,7 +99,7 @@ def test_log_variances_train_at_their_own_learning_rate():
     # One Adam step moves each log-variance by about its group's rate, the model's by the model's.
     opt = torch.optim.Adam(groups)
     before = obj.log_var.detach().clone()
-    obj(random_batch(8, seed=4)).total.backward()
+    obj(synthetic_batch(8, seed=4)).total.backward()
     opt.step()
     torch.testing.assert_close((obj.log_var.detach() - before).abs(), torch.full((4,), 1e-2), atol=1e-4, rtol=0)
     fixed = param_groups(_pair(learned=False), 1e-3)
@@ -113,7 +113,7 @@ def test_teacher_frozen_in_eval_and_sigmas_learn():
     teacher_before = {k: v.clone() for k, v in obj.teacher.state_dict().items()}
     log_var_before = obj.log_var.detach().clone()
     opt = torch.optim.Adam([p for p in obj.parameters() if p.requires_grad], lr=1e-2)
-    out = obj(random_batch(8, seed=3))
+    out = obj(synthetic_batch(8, seed=3))
     out.total.backward()
     assert all(p.grad is None for p in obj.teacher.parameters())
     assert obj.log_var.grad is not None and obj.log_var.grad.abs().min() > 0
@@ -129,14 +129,14 @@ def test_state_dict_holds_sigmas_and_round_trips():
     torch.testing.assert_close(state["log_var"], torch.tensor([0.1, 0.2, 0.3, 0.4]))
     other = _pair()
     other.load_state_dict(state)
-    batch = random_batch(3, seed=4)
+    batch = synthetic_batch(3, seed=4)
     obj.eval(), other.eval()
     assert other(batch).total.item() == pytest.approx(obj(batch).total.item(), rel=1e-6)
 
 
 def test_log_variance_is_clamped_to_its_bounds():
     obj = _pair(init_log_var=(-50.0, 0.0, 0.0, 50.0), log_var_bounds=(-6.0, 6.0))
-    out = obj(random_batch(2, seed=5))
+    out = obj(synthetic_batch(2, seed=5))
     assert out.terms["w_t"].item() == pytest.approx(0.5 * math.exp(6.0), rel=1e-6)
     assert out.terms["w_d"].item() == pytest.approx(0.5 * math.exp(-6.0), rel=1e-6)
     assert math.isfinite(out.total.item())
@@ -144,7 +144,7 @@ def test_log_variance_is_clamped_to_its_bounds():
 
 def test_unimodal_student_is_distilled_to_the_teachers_most_likely_mode():
     obj = _pair(student_modes=False)
-    batch = random_batch(4, seed=6)
+    batch = synthetic_batch(4, seed=6)
     out = obj(batch)
     with torch.no_grad():
         s, t = obj.model(batch), obj.teacher(batch)
@@ -158,7 +158,7 @@ def test_mixture_nll_option_scores_the_student_mixture():
     teacher = CSLSTM(CSLSTMConfig(**SMALL))
     student = CSLSTM(CSLSTMConfig(hist_steps=8, **SMALL))
     obj = KDMDistiller(student, teacher, KDMConfig(), LossConfig(traj_nll="mixture"))
-    batch = random_batch(4, seed=7)
+    batch = synthetic_batch(4, seed=7)
     out = obj(batch)
     with torch.no_grad():
         s = student(batch)

@@ -8,15 +8,14 @@ import torch
 from torch import nn
 
 from hltp.data.batch import TrajBatch
+from hltp.data.synthetic import MemorySampleSet, synthetic_batch
 from hltp.evaluate import build_report, evaluate, format_table, input_transform
 from hltp.models.constant_velocity import ConstantVelocity
 from hltp.models.output import Prediction
-from model_batches import random_batch
-from synthetic_batches import MemorySampleSet
 
 
 def test_constant_velocity_rmse_equals_numpy_extrapolation():
-    data = random_batch(50, seed=1)
+    data = synthetic_batch(50, seed=1)
     metrics = evaluate(ConstantVelocity(), MemorySampleSet(data), batch_size=7).compute()
     h, f = data.hist.double().numpy(), data.fut.double().numpy()
     step = h[:, -1] - h[:, -2]  # (n, 2) per 0.2 s
@@ -27,7 +26,7 @@ def test_constant_velocity_rmse_equals_numpy_extrapolation():
 
 
 def test_constant_velocity_is_exact_on_constant_velocity_motion():
-    data = random_batch(4, seed=2)
+    data = synthetic_batch(4, seed=2)
     v = torch.tensor([0.3, 20.0])  # m/s
     data.hist = torch.arange(-15, 1, dtype=torch.float32)[None, :, None] * 0.2 * v + torch.zeros(4, 1, 1)
     data.fut = torch.arange(1, 26, dtype=torch.float32)[None, :, None] * 0.2 * v + torch.zeros(4, 1, 1)
@@ -36,7 +35,7 @@ def test_constant_velocity_is_exact_on_constant_velocity_motion():
 
 
 def test_evaluation_does_not_depend_on_batch_size():
-    data = MemorySampleSet(random_batch(23, seed=4))
+    data = MemorySampleSet(synthetic_batch(23, seed=4))
     a = evaluate(ConstantVelocity(), data, batch_size=1).compute()
     b = evaluate(ConstantVelocity(), data, batch_size=100).compute()
     np.testing.assert_allclose(a["rmse_m"], b["rmse_m"], rtol=1e-12)
@@ -58,7 +57,7 @@ class HistoryLengthProbe(nn.Module):
 
 
 def test_half_history_feeds_the_last_eight_steps_and_scores_full_future():
-    data = random_batch(10, seed=5)
+    data = synthetic_batch(10, seed=5)
     probe = HistoryLengthProbe()
     out = evaluate(probe, MemorySampleSet(data), batch_size=4,
                    transform=input_transform(None, half_history=True)).compute()
@@ -69,7 +68,7 @@ def test_half_history_feeds_the_last_eight_steps_and_scores_full_future():
 
 
 def test_report_and_table_name_the_scored_mode():
-    data = MemorySampleSet(random_batch(6, seed=6))
+    data = MemorySampleSet(synthetic_batch(6, seed=6))
     report = build_report(evaluate(ConstantVelocity(), data), model="cv", data_hash="abc",
                           split="test", params=0, multimodal=False)
     assert report["model"] == "cv" and report["data"] == "abc" and report["nll"] is None
@@ -82,7 +81,7 @@ def test_report_and_table_name_the_scored_mode():
 def test_missing_history_feeds_interpolated_points_to_the_model():
     # 0.4 s missing: steps T_h-3 and T_h-2 are re-filled on the line from T_h-4 to the present,
     # so constant velocity extrapolates the mean velocity of the last 0.6 s.
-    data = random_batch(30, seed=8)
+    data = synthetic_batch(30, seed=8)
     out = evaluate(ConstantVelocity(), MemorySampleSet(data), batch_size=8,
                    transform=input_transform(0.4, half_history=False)).compute()
     h, f = data.hist.double().numpy(), data.fut.double().numpy()
@@ -93,7 +92,7 @@ def test_missing_history_feeds_interpolated_points_to_the_model():
 
 
 def test_table_and_json_show_how_the_history_was_fed():
-    data = MemorySampleSet(random_batch(6, seed=6))
+    data = MemorySampleSet(synthetic_batch(6, seed=6))
     metrics = evaluate(ConstantVelocity(), data)
     reports = [build_report(metrics, model="cv", data_hash="abc", split="test", params=0, multimodal=False,
                             missing_s=m, half_history=h) for m, h in ((None, False), (1.2, False), (None, True))]

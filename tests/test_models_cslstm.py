@@ -9,7 +9,7 @@ import torch
 
 from hltp.data.batch import TrajBatch
 from hltp.models.cslstm import CSLSTM, CSLSTMConfig
-from model_batches import random_batch
+from hltp.data.synthetic import synthetic_batch
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 
@@ -28,7 +28,7 @@ def test_parameter_count_matches_published_model():
 @pytest.mark.parametrize("multimodal", [True, False])
 def test_shapes_and_valid_distributions(multimodal):
     model = _model(multimodal=multimodal)
-    pred = model(random_batch(5, seed=1))
+    pred = model(synthetic_batch(5, seed=1))
     m = 6 if multimodal else 1
     assert pred.traj.shape == (5, m, 25, 5)
     assert torch.isfinite(pred.traj).all()
@@ -45,7 +45,7 @@ def test_shapes_and_valid_distributions(multimodal):
 
 def test_every_parameter_gets_a_gradient_and_a_step_changes_weights():
     model = _model()
-    batch = random_batch(8, seed=2)
+    batch = synthetic_batch(8, seed=2)
     assert batch.nbr_mask.any()
     pred = model(batch)
     loss = pred.traj.square().mean() + pred.lat_prob[:, 0].mean() + pred.lon_prob[:, 0].mean()
@@ -60,7 +60,7 @@ def test_every_parameter_gets_a_gradient_and_a_step_changes_weights():
 
 def test_two_scenes_batched_equal_each_alone():
     model = _model().eval()
-    a, b = random_batch(1, seed=3), random_batch(1, seed=4)
+    a, b = synthetic_batch(1, seed=3), synthetic_batch(1, seed=4)
     with torch.no_grad():
         both = model(TrajBatch.cat([a, b]))
         pa, pb = model(a), model(b)
@@ -71,7 +71,7 @@ def test_two_scenes_batched_equal_each_alone():
 
 def test_neighbours_change_the_prediction_and_empty_grid_runs():
     model = _model().eval()
-    batch = random_batch(4, seed=5)
+    batch = synthetic_batch(4, seed=5)
     empty = dataclasses.replace(
         batch, nbr_mask=torch.zeros_like(batch.nbr_mask), nbr_hist=torch.zeros_like(batch.nbr_hist)
     )
@@ -84,14 +84,14 @@ def test_neighbours_change_the_prediction_and_empty_grid_runs():
 
 def test_history_is_taken_from_the_end():
     model = _model(hist_steps=8).eval()
-    batch = random_batch(3, seed=6)
+    batch = synthetic_batch(3, seed=6)
     with torch.no_grad():
         torch.testing.assert_close(model(batch).traj, model(batch.last_steps(8)).traj)
 
 
 def test_mode_m_is_decoded_with_maneuver_lon_major():
     model = _model().eval()
-    batch = random_batch(2, seed=7)
+    batch = synthetic_batch(2, seed=7)
     with torch.no_grad():
         pred = model(batch)
         hist_enc = model.act(model.dyn_emb(model.encode_tracks(batch.hist)))
@@ -107,7 +107,7 @@ def test_mode_m_is_decoded_with_maneuver_lon_major():
 
 def test_forward_maneuver_is_the_chosen_mode_of_forward():
     model = _model().eval()
-    batch = random_batch(5, seed=8)
+    batch = synthetic_batch(5, seed=8)
     with torch.no_grad():
         full = model(batch)
         fast = model.forward_maneuver(batch, batch.lat, batch.lon)
@@ -123,7 +123,7 @@ def test_grid_cell_lands_at_its_row_and_lane_in_the_social_tensor(cell, row, lan
     # CS-LSTM's collate puts cell g at mask[b, g // 13, g % 13] and permutes to (B, E, 13, 3):
     # rows run along the road (behind -> ahead), columns are the left, own, right lanes.
     model = _model().eval()
-    batch = random_batch(2, seed=8)
+    batch = synthetic_batch(2, seed=8)
     mask = torch.zeros_like(batch.nbr_mask)
     mask[1, cell] = True
     batch = dataclasses.replace(batch, nbr_mask=mask)

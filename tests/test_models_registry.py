@@ -16,7 +16,7 @@ from hltp.errors import UserError
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
 from hltp.objective_registry import build_objective
 from hltp.objectives import SupervisedObjective
-from model_batches import random_batch
+from hltp.data.synthetic import synthetic_batch
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 # Small widths of every model, so the overfit runs stay within seconds on a CPU.
@@ -39,7 +39,7 @@ def test_builds_from_default_config_and_config_round_trips(kind):
     assert from_dict(type(cfg), to_dict(cfg)) == cfg
     model = build_model(kind, cfg)
     assert build_model(kind, to_dict(cfg)).state_dict().keys() == model.state_dict().keys()
-    pred = model.eval()(random_batch(2, seed=1))
+    pred = model.eval()(synthetic_batch(2, seed=1))
     assert pred.traj.shape == (2, 6, 25, 5)
 
 
@@ -50,7 +50,7 @@ def test_rebuilt_model_gives_identical_outputs(kind):
     cfg_dict = to_dict(model.cfg)
     rebuilt, cfg = rebuild_model(kind, cfg_dict, model.state_dict())
     assert cfg == model.cfg and not rebuilt.training
-    batch = random_batch(3, seed=2)
+    batch = synthetic_batch(3, seed=2)
     with torch.no_grad():
         a, b = model(batch), rebuilt(batch)
     assert torch.equal(a.traj, b.traj)
@@ -74,7 +74,7 @@ def test_user_mistakes_are_user_errors():
 
 
 def test_objective_kinds_and_terms():
-    batch = random_batch(4, seed=4)
+    batch = synthetic_batch(4, seed=4)
     teacher = build_model("teacher", TINY["teacher"])
     student = build_model("student", TINY["student"])
     obj_t = build_objective("teacher", teacher)
@@ -96,7 +96,7 @@ def test_cslstm_schedule_mse_then_nll_with_cross_entropy():
     torch.manual_seed(0)
     model = build_model("cslstm", TINY["cslstm"])
     obj = build_objective("cslstm", model)
-    batch = random_batch(4, seed=5)
+    batch = synthetic_batch(4, seed=5)
     with torch.no_grad():
         pred = model(batch)
     mode = losses.maneuver_mode(batch.lat, batch.lon, 3)
@@ -119,7 +119,7 @@ def test_mixture_nll_option():
     model = build_model("cslstm", TINY["cslstm"])
     cfg = objective_registry.default_objective_config("cslstm")
     cfg.loss.traj_nll, cfg.loss.pretrain_epochs = "mixture", 0
-    batch = random_batch(4, seed=6)
+    batch = synthetic_batch(4, seed=6)
     out = build_objective("cslstm", model, cfg)(batch)
     with torch.no_grad():
         pred = model(batch)
@@ -216,7 +216,7 @@ def test_unimodal_cslstm_objective_has_no_maneuver_loss():
     model = build_model("cslstm", {**TINY["cslstm"], "multimodal": False})
     cfg = objective_registry.default_objective_config("cslstm")
     cfg.loss.pretrain_epochs = 0
-    batch = random_batch(4, seed=7)
+    batch = synthetic_batch(4, seed=7)
     out = build_objective("cslstm", model, cfg)(batch)
     with torch.no_grad():
         traj = model(batch).traj[:, 0]

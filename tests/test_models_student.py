@@ -8,7 +8,9 @@ import pytest
 import torch
 from model_batches import (assert_batched_equals_each_alone, assert_every_parameter_learns,
                            assert_forward_maneuver_is_gt_mode, assert_valid_variant_prediction,
-                           random_batch, with_absent_agents_scrambled)
+                           with_absent_agents_scrambled)
+
+from hltp.data.synthetic import synthetic_batch
 
 from hltp.config import apply_overrides, from_dict, to_dict
 from hltp.models.decoder import DecoderConfig
@@ -53,7 +55,7 @@ def student(**changes) -> Student:
 def test_variant_predicts_valid_distributions_and_learns(name):
     changes = VARIANTS[name]
     model = student(**changes)
-    batch = random_batch(4, n_lon=changes.get("n_lon", 2))
+    batch = synthetic_batch(4, n_lon=changes.get("n_lon", 2))
     batch = loud(batch) if name in LOUD else batch
     pred = model(batch)
     assert_valid_variant_prediction(pred, 4, changes)
@@ -64,13 +66,13 @@ def test_variant_predicts_valid_distributions_and_learns(name):
 @pytest.mark.parametrize("name", ["FA-SNN", "D_recurrent", "oneshot_spikes", "spiking_decoder"])
 def test_two_scenes_batched_equal_each_alone(name):
     model = student(**VARIANTS[name]).eval()
-    assert_batched_equals_each_alone(model, random_batch(2, seed=3))
+    assert_batched_equals_each_alone(model, synthetic_batch(2, seed=3))
 
 
 @pytest.mark.parametrize("name", ["FA-SNN", "D_recurrent"])
 def test_absent_agents_change_nothing(name):
     model = student(**VARIANTS[name]).eval()
-    batch = random_batch(3, seed=4)
+    batch = synthetic_batch(3, seed=4)
     with torch.no_grad():
         base = model(batch)
         scrambled = model(with_absent_agents_scrambled(batch))
@@ -80,7 +82,7 @@ def test_absent_agents_change_nothing(name):
 
 def test_sees_only_the_last_hist_steps():
     model = student().eval()
-    batch = random_batch(2, seed=5)
+    batch = synthetic_batch(2, seed=5)
     early = dataclasses.replace(batch, visual=batch.visual.clone())
     early.visual[:, :, :8] = torch.randn(2, 40, 8, 4) * batch.agent_mask[:, :, None, None]
     with torch.no_grad():
@@ -94,7 +96,7 @@ def test_sees_only_the_last_hist_steps():
 
 
 def test_visual_pooling_switch_uses_the_sector_weights():
-    batch = random_batch(2, seed=6)
+    batch = synthetic_batch(2, seed=6)
     reweighted = dataclasses.replace(batch, visual_weight=torch.rand(batch.visual_weight.shape))
     with torch.no_grad():
         pooled = student().eval()
@@ -106,7 +108,7 @@ def test_visual_pooling_switch_uses_the_sector_weights():
 def test_velocity_anchor_adds_the_last_step_to_every_step():
     plain = student(velocity_anchor=False).eval()
     anchored = student(velocity_anchor=True).eval()
-    batch = random_batch(2, seed=7)
+    batch = synthetic_batch(2, seed=7)
     step = batch.hist[:, -1] - batch.hist[:, -2]  # (B, 2)
     with torch.no_grad():
         gap = anchored(batch).means() - plain(batch).means()  # (B, M, T_f, 2), same weights
@@ -149,7 +151,7 @@ def test_config_round_trips_and_overrides():
 
 def test_spike_readout_feeds_spikes_to_its_synapse_and_keeps_the_spectrum():
     model = student(readout="spikes").eval()
-    batch = loud(random_batch(3, seed=8))
+    batch = loud(synthetic_batch(3, seed=8))
     seen = []
     handle = model.spike_readout.synapse.register_forward_hook(lambda m, i, o: seen.append(i[0]))
     with torch.no_grad():

@@ -8,8 +8,9 @@ import pytest
 import torch
 from model_batches import (assert_batched_equals_each_alone, assert_every_parameter_learns,
                            assert_forward_maneuver_is_gt_mode, assert_valid_prediction,
-                           assert_valid_variant_prediction, random_batch,
-                           with_absent_agents_scrambled)
+                           assert_valid_variant_prediction, with_absent_agents_scrambled)
+
+from hltp.data.synthetic import synthetic_batch
 
 from hltp.config import from_dict, to_dict
 from hltp.models.decoder import DecoderConfig
@@ -49,7 +50,7 @@ def small(**changes) -> Teacher:
 def test_variant_predicts_valid_distributions_and_learns(name):
     changes = VARIANTS[name]
     model = small(**changes)
-    batch = random_batch(3, n_lon=changes.get("n_lon", 2))
+    batch = synthetic_batch(3, n_lon=changes.get("n_lon", 2))
     pred = model(batch)
     assert_valid_variant_prediction(pred, 3, changes)
     has_st = changes.get("spatial_encoder", True) and changes.get("fusion", True)
@@ -62,12 +63,12 @@ def test_variant_predicts_valid_distributions_and_learns(name):
 @pytest.mark.parametrize("name", ["full", "C_no_fusion"])
 def test_two_scenes_batched_equal_each_alone(name):
     model = small(**VARIANTS[name]).eval()
-    assert_batched_equals_each_alone(model, random_batch(2, seed=3))
+    assert_batched_equals_each_alone(model, synthetic_batch(2, seed=3))
 
 
 def test_absent_agents_change_nothing():
     model = small().eval()
-    batch = random_batch(3, seed=4)
+    batch = synthetic_batch(3, seed=4)
     with torch.no_grad():
         base = model(batch)
         scrambled = model(with_absent_agents_scrambled(batch))
@@ -77,7 +78,7 @@ def test_absent_agents_change_nothing():
 
 
 def test_switches_cut_their_inputs():
-    batch = random_batch(2, seed=5)
+    batch = synthetic_batch(2, seed=5)
     reweighted = dataclasses.replace(batch, visual_weight=torch.rand(batch.visual_weight.shape))
     recontext = dataclasses.replace(batch, context=torch.randn(batch.context.shape))
     with torch.no_grad():
@@ -92,7 +93,7 @@ def test_switches_cut_their_inputs():
 
 def test_runs_on_half_history_and_slices_its_own():
     model = small().eval()
-    batch = random_batch(2, seed=6)
+    batch = synthetic_batch(2, seed=6)
     with torch.no_grad():
         assert_valid_prediction(model(batch.last_steps(8)), 2, 6)
         half = small(hist_steps=8).eval()
@@ -105,7 +106,7 @@ def test_velocity_anchor_starts_on_the_constant_velocity_line():
     model = small(velocity_anchor=True).eval()
     torch.nn.init.zeros_(model.decoder.out.weight)
     torch.nn.init.zeros_(model.decoder.out.bias)
-    batch = random_batch(2, seed=7)
+    batch = synthetic_batch(2, seed=7)
     step = batch.hist[:, -1] - batch.hist[:, -2]  # (B, 2)
     cv = batch.hist[:, -1:] + step[:, None] * torch.arange(1.0, 26.0)[None, :, None]  # (B, T_f, 2)
     with torch.no_grad():
@@ -119,7 +120,7 @@ def test_default_size_is_the_papers():
     assert abs(n - 453_450) / 453_450 < 0.01, n  # paper: 453.45 K
     assert {name for name, _ in model.named_children()} == {"temporal", "spatial", "fusion", "decoder"}
     with torch.no_grad():
-        assert_valid_prediction(model.eval()(random_batch(2)), 2, 6)
+        assert_valid_prediction(model.eval()(synthetic_batch(2)), 2, 6)
 
 
 def test_config_round_trips():

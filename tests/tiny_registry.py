@@ -13,10 +13,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from hltp.data.synthetic import MemorySampleSet, synthetic_batch
 from hltp.models.output import Prediction
 from hltp.objectives import LossOutput
-from model_batches import random_batch
-from synthetic_batches import MemorySampleSet
 
 MODEL_KINDS = ("teacher", "student")
 
@@ -116,7 +115,7 @@ class MemoryData:
         sizes = {"train": n_train, "val": n_val, "test": n_test}
         self.manifest = {"hash": f"memory-{seed}-{n_train}-{n_val}-{n_test}", "hist_steps": hist_steps,
                          "fut_steps": fut_steps, "splits": sizes, "config": {}}
-        self._splits = {name: MemorySampleSet(random_batch(n, hist_steps=hist_steps, fut_steps=fut_steps,
+        self._splits = {name: MemorySampleSet(synthetic_batch(n, hist_steps=hist_steps, fut_steps=fut_steps,
                                                            seed=seed + i))
                         for i, (name, n) in enumerate(sizes.items())}
 

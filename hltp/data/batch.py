@@ -32,6 +32,7 @@ GRID_CELLS = GRID_ROWS * GRID_LANES
 # no neighbour is ever there.
 TARGET_CELL = 1 * GRID_ROWS + GRID_ROWS // 2
 AGENTS = 1 + GRID_CELLS
+STEP_S = 0.2  # one step of every time axis, history and future: 5 Hz
 
 # Fields with a history time axis, and where it is (for windowing transforms).
 HISTORY_FIELDS = {"hist": 1, "nbr_hist": 2, "visual": 2, "visual_weight": 2, "context": 2}

@@ -24,10 +24,9 @@ import dataclasses
 
 import torch
 
-from hltp.data.batch import HISTORY_FIELDS, TrajBatch
+from hltp.data.batch import HISTORY_FIELDS, STEP_S, TrajBatch
 from hltp.errors import UserError
 
-STEP_S = 0.2                                   # one 5 Hz history step
 MISSING_SECONDS = (0.4, 0.8, 1.2, 1.6, 2.0, 2.4)  # the paper's t_m values
 
 
