@@ -45,11 +45,11 @@ COLUMNS = "id=Vehicle_ID,time=Global_Time,x=local_x(m),y=local_y(m)"
 LANE_WIDTH_M = 3.66  # 12 ft
 
 ROWS = [  # (name, run folder, kind, extra overrides, teacher's run folder)
-    ("teacher", "teacher", "teacher", [], None),
-    ("student (KDM)", "student", "student", [], "teacher"),
-    ("student w/o KDM (F, alone)", "student_alone", "student", [], None),
-    ("student, fixed KDM weights", "student_fixed", "student", ["objective.kdm.learned=false"], "teacher"),
-    ("CS-LSTM", "cslstm", "cslstm", [], None),
+    ("teacher", "teacher", "teacher", {}, None),
+    ("student (KDM)", "student", "student", {}, "teacher"),
+    ("student w/o KDM (F, alone)", "student_alone", "student", {}, None),
+    ("student, fixed KDM weights", "student_fixed", "student", {"objective.kdm.learned": False}, "teacher"),
+    ("CS-LSTM", "cslstm", "cslstm", {}, None),
 ]
 
 
@@ -86,10 +86,10 @@ def main() -> None:
         if args.only and kind not in args.only:
             continue
         run = out / folder
-        overrides = [f"train.max_train_samples={args.train_samples}", f"train.lr={args.lr}",
-                     f"train.max_val_samples={args.val_samples}", *extra]
+        overrides = {"train.max_train_samples": args.train_samples, "train.lr": args.lr,
+                     "train.max_val_samples": args.val_samples, **extra}
         if kind == "cslstm":  # CS-LSTM's MSE pre-training, scaled to the epoch budget (5 of 8)
-            overrides.append(f"objective.loss.pretrain_epochs={max(1, round(args.epochs * 5 / 8))}")
+            overrides["objective.loss.pretrain_epochs"] = max(1, round(args.epochs * 5 / 8))
         start = time.perf_counter()
         train(TrainRequest(kind=kind, data=str(data), out=str(run), overrides=overrides,
                            teacher=str(out / teacher) if teacher else None,

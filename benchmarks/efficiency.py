@@ -43,11 +43,12 @@ from hltp_export.runs import load_run
 from hltp_export.samples import data_batch
 
 VARIANTS = {  # name -> overrides; each pins the decoder and the readout
-    "lstm+features": ["model.decoder.kind=lstm", "model.readout=features"],
-    "oneshot+features": ["model.decoder.kind=oneshot", "model.readout=features"],
-    "oneshot-basis8+features": ["model.decoder.kind=oneshot", "model.decoder.basis=8", "model.readout=features"],
-    "oneshot+spikes": ["model.decoder.kind=oneshot", "model.readout=spikes"],
-    "spiking+spikes": ["model.decoder.kind=spiking", "model.readout=spikes"],
+    "lstm+features": {"model.decoder.kind": "lstm", "model.readout": "features"},
+    "oneshot+features": {"model.decoder.kind": "oneshot", "model.readout": "features"},
+    "oneshot-basis8+features": {"model.decoder.kind": "oneshot", "model.decoder.basis": 8,
+                                "model.readout": "features"},
+    "oneshot+spikes": {"model.decoder.kind": "oneshot", "model.readout": "spikes"},
+    "spiking+spikes": {"model.decoder.kind": "spiking", "model.readout": "spikes"},
 }
 BASELINE = "lstm+features"  # today's student
 PRESETS = ("fp32", "int8", "loihi")
@@ -73,9 +74,9 @@ def train_variant(out: Path, variant: str, seed: int, args) -> None:
     if finished(run):
         print(f"{run}: finished, reused")
         return
-    overrides = [f"train.max_train_samples={args.train_samples}", f"train.lr={args.lr}",
-                 f"train.max_val_samples={args.val_samples}",
-                 f"objective.kdm.teacher_cache_dir={out / 'teacher_cache'}", *VARIANTS[variant]]
+    overrides = {"train.max_train_samples": args.train_samples, "train.lr": args.lr,
+                 "train.max_val_samples": args.val_samples,
+                 "objective.kdm.teacher_cache_dir": str(out / "teacher_cache"), **VARIANTS[variant]}
     start = time.perf_counter()
     train(TrainRequest(kind="student", data=str(out / "data"), out=str(run), overrides=overrides,
                        teacher=str(args.teacher or out / "teacher"), epochs=args.epochs,

@@ -1,8 +1,9 @@
 """Typed configuration: dataclasses loaded from TOML and overridden from the CLI.
 
-Every component owns a small ``@dataclass`` of defaults. A run composes them,
-loads a TOML file over the defaults, applies ``section.key=value`` overrides and
-saves the resolved result next to its outputs and inside each checkpoint, so a
+Every component owns a small ``@dataclass`` of defaults. A command resolves it with
+:func:`resolve`, in one order for every command (``hltp train``, ``hltp prepare``,
+``hltp simulate``): defaults < the TOML table < ``--set`` items < explicit CLI flags.
+The resolved result is saved next to the outputs and inside each checkpoint, so a
 model can be rebuilt from its file alone.
 
 >>> from dataclasses import dataclass, field
@@ -14,9 +15,10 @@ model can be rebuilt from its file alone.
 ... class Run:
 ...     seed: int = 0
 ...     opt: Opt = field(default_factory=Opt)
->>> cfg = apply_overrides(Run(), ["opt.lr=0.01", "seed=3"])
+>>> cfg = resolve(Run(), table={"seed": 1, "opt": {"lr": 0.1}}, overrides=["opt.lr=0.01", "seed=3"],
+...               flags={"seed": 4})
 >>> cfg.opt.lr, cfg.seed
-(0.01, 3)
+(0.01, 4)
 >>> from_dict(Run, to_dict(cfg)) == cfg
 True
 """
@@ -28,7 +30,7 @@ import tomllib
 import types
 import typing
 from pathlib import Path
-from typing import Any, Mapping, TypeVar
+from typing import Any, Mapping, Sequence, TypeVar
 
 from hltp.errors import UserError
 
@@ -199,22 +201,80 @@ def to_toml(tables: Mapping[str, Mapping[str, Any]], prefix: str = "") -> str:
     return "\n".join(out)
 
 
-def load_toml(path: str | Path, base: T) -> T:
-    """``base`` with the tables of a TOML file merged over it."""
-    return merge(base, read_toml(path))
+# ``--set`` items: ``"section.key=value"`` strings as the command line gives them, or a
+# mapping of dotted keys to values (typed, or strings read like the command line's).
+Overrides = Mapping[str, Any] | Sequence[str]
 
 
-def apply_overrides(cfg: T, overrides: list[str]) -> T:
-    """Apply ``section.key=value`` strings, e.g. ``["train.lr=3e-4"]``."""
-    for item in overrides:
+def parse_overrides(items: Overrides) -> dict[str, Any]:
+    """Dotted key -> value of ``--set`` items (a later item of the same key wins).
+
+    >>> parse_overrides(["train.lr=3e-4", "model.hidden = 8"])
+    {'train.lr': '3e-4', 'model.hidden': '8'}
+    >>> parse_overrides({"train.lr": 3e-4})
+    {'train.lr': 0.0003}
+    """
+    if isinstance(items, Mapping):
+        return {str(k).strip(): v for k, v in items.items()}
+    out: dict[str, Any] = {}
+    for item in [items] if isinstance(items, str) else items:
         if "=" not in item:
-            raise UserError(f"override {item!r}: expected section.key=value")
+            raise UserError(f"--set {item!r}: expected SECTION.KEY=VALUE")
         dotted, value = item.split("=", 1)
-        nested: dict[str, Any] = {}
-        node = nested
-        *parents, leaf = dotted.strip().split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value.strip()
-        cfg = merge(cfg, nested)
-    return cfg
+        out[dotted.strip()] = value.strip()
+    return out
+
+
+def _nested(dotted: str, value: Any) -> dict[str, Any]:
+    """``{"a": {"b": value}}`` of ``"a.b"``."""
+    *parents, leaf = dotted.split(".")
+    out: dict[str, Any] = {leaf: value}
+    for p in reversed(parents):
+        out = {p: out}
+    return out
+
+
+def _given(flags: Mapping[str, Any]) -> dict[str, Any]:
+    """``flags`` without the ones not given (``None``) and without empty tables."""
+    out = {}
+    for key, value in flags.items():
+        if isinstance(value, Mapping):
+            value = _given(value)
+            if not value:
+                continue
+        elif value is None:
+            continue
+        out[key] = value
+    return out
+
+
+def resolve(default: T, *, table: Mapping[str, Any] | None = None, overrides: Overrides = (),
+            flags: Mapping[str, Any] | None = None, prefix: str = "") -> T:
+    """``default`` resolved in the one precedence order of every command, each later step
+    winning over the earlier ones:
+
+    1. ``default``: the component's dataclass defaults;
+    2. ``table``: its TOML table (``[train]`` of ``hltp train --config``, a whole
+       ``hltp prepare --config`` file), nested tables merging;
+    3. ``overrides``: the ``--set`` items, in order (:data:`Overrides`: strings or a
+       mapping of dotted keys to typed values);
+    4. ``flags``: the explicit CLI flags, a nested mapping in which ``None`` means not
+       given (so a flag's argparse default never overrides anything).
+
+    ``prefix`` (``"train."``) is where the config sits, for error messages; the keys of
+    ``table``, ``overrides`` and ``flags`` are relative to it. Every key is checked:
+    an unknown one is a :class:`UserError`.
+
+    >>> from dataclasses import dataclass
+    >>> @dataclass
+    ... class C:
+    ...     lr: float = 1.0
+    >>> resolve(C(), table={"lr": 2.0}, overrides={"lr": 3.0}, flags={"lr": None}).lr
+    3.0
+    >>> resolve(C(), overrides=["lr=3"], flags={"lr": 4.0}).lr
+    4.0
+    """
+    cfg = merge(default, table or {}, prefix=prefix)
+    for dotted, value in parse_overrides(overrides).items():
+        cfg = merge(cfg, _nested(dotted, value), prefix=prefix)
+    return merge(cfg, _given(flags or {}), prefix=prefix)

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from hltp import checkpoint as ck
 from hltp.data.prepare import PrepareConfig, prepare
@@ -44,16 +44,16 @@ from hltp.plot_runs import PlotConfig, plot_runs
 from hltp.runs import TrainRequest, train
 
 # Small model sizes for a CPU demo; the defaults are the paper's (teacher 453 K, student 127 K).
-DEMO_MODEL_OVERRIDES = {
-    "teacher": ["temporal.embed=16", "temporal.hidden=32", "temporal.heads=2", "spatial.channels=16",
-                "spatial.heads=2", "spatial.head_features=8", "itransformer.d_model=16",
-                "itransformer.heads=2", "itransformer.ff=32", "itransformer.layers=1",
-                "decoder.hidden=32"],
-    "student": ["hidden=32", "encoding=16", "decoder.hidden=32"],
-    "cslstm": [],  # the published size (195 K): it trains fast enough
+DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
+    "teacher": {"temporal.embed": 16, "temporal.hidden": 32, "temporal.heads": 2, "spatial.channels": 16,
+                "spatial.heads": 2, "spatial.head_features": 8, "itransformer.d_model": 16,
+                "itransformer.heads": 2, "itransformer.ff": 32, "itransformer.layers": 1,
+                "decoder.hidden": 32},
+    "student": {"hidden": 32, "encoding": 16, "decoder.hidden": 32},
+    "cslstm": {},  # the published size (195 K): it trains fast enough
 }
 # The efficient student (issue 10's decoder and readout switches): trained when this version has them.
-EFFICIENT_STUDENT = ("decoder.kind=spiking", "readout=spikes")
+EFFICIENT_STUDENT = {"decoder.kind": "spiking", "readout": "spikes"}
 DEMO_MEASURE = MeasureConfig(energy_samples=64, backends=("eager", "onnxruntime"), warmup=3, repeats=20,
                              throughput_repeats=2)
 
@@ -85,15 +85,18 @@ def _simulate(cfg: DemoConfig, sim_dir: Path, log: Callable[[str], None]) -> Non
     log(f"simulation: {summary['vehicles']:,} vehicles, {summary['rows']:,} rows -> {path}")
 
 
+def _model_overrides(values: dict[str, Any]) -> dict[str, Any]:
+    return {f"model.{key}": value for key, value in values.items()}
+
+
 def _train(name: str, kind: str, cfg: DemoConfig, data: Path, run: Path, teacher: Path | None,
-           extra: tuple[str, ...], log: Callable[[str], None]) -> None:
+           extra: dict[str, Any], log: Callable[[str], None]) -> None:
     epochs = cfg.cslstm_epochs if kind == "cslstm" else cfg.epochs
-    overrides = [f"model.{o}" for o in (*DEMO_MODEL_OVERRIDES[kind], *extra)] + [
-        f"train.max_train_samples={cfg.max_train_samples}",
-        f"train.max_val_samples={cfg.max_val_samples}", f"train.progress={cfg.progress}",
-        f"train.lr={cfg.lr}"]
+    overrides = {**_model_overrides({**DEMO_MODEL_OVERRIDES[kind], **extra}),
+                 "train.max_train_samples": cfg.max_train_samples, "train.max_val_samples": cfg.max_val_samples,
+                 "train.progress": cfg.progress, "train.lr": cfg.lr}
     if kind == "cslstm":
-        overrides.append(f"objective.loss.pretrain_epochs={epochs // 2}")
+        overrides["objective.loss.pretrain_epochs"] = epochs // 2
     status = "training"
     if (run / ck.CHECKPOINT_NAME).exists():
         status = "done, reusing" if ck.load_checkpoint(run).get("finished") else "resuming"
@@ -148,16 +151,17 @@ def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = 
     log(f"prepared: {'cache hit' if result.cache_hit else 'written'} {data} {splits}")
 
     runs = {"teacher": out / "teacher", "student": out / "student", "cslstm": out / "cslstm"}
-    _train("teacher", "teacher", cfg, data, runs["teacher"], None, (), log)
-    _train("student", "student", cfg, data, runs["student"], runs["teacher"], (), log)
-    _train("cslstm", "cslstm", cfg, data, runs["cslstm"], None, (), log)
-    why = unavailable(tuple(f"model.{o}" for o in EFFICIENT_STUDENT))
+    _train("teacher", "teacher", cfg, data, runs["teacher"], None, {}, log)
+    _train("student", "student", cfg, data, runs["student"], runs["teacher"], {}, log)
+    _train("cslstm", "cslstm", cfg, data, runs["cslstm"], None, {}, log)
+    why = unavailable(_model_overrides(EFFICIENT_STUDENT))
     if why is None:
         runs["student_efficient"] = out / "student_efficient"
         _train("student_efficient", "student", cfg, data, runs["student_efficient"], runs["teacher"],
                EFFICIENT_STUDENT, log)
     else:
-        log(f"efficient student ({', '.join(EFFICIENT_STUDENT)}): not available in this version ({why})")
+        switches = ", ".join(f"{k}={v}" for k, v in EFFICIENT_STUDENT.items())
+        log(f"efficient student ({switches}): not available in this version ({why})")
 
     ecfg = EvalConfig(progress=cfg.progress, max_samples=cfg.max_eval_samples, seed=cfg.seed)
     evals = {name: _evaluate(out, name, run, data, ecfg, log) for name, run in runs.items()}

@@ -3,11 +3,12 @@
 A run is ``kind`` (teacher, student, cslstm) plus three tables: ``[train]``
 (:class:`TrainConfig`, the paper's recipe by default), ``[model]`` (the model
 registry's ``default_config(kind)``) and ``[objective]`` (its
-``default_objective_config(kind)``: losses, KDM). The resolved result, with the
-dataset's manifest hash and the teacher run, is saved as ``RUN/config.json`` and
-inside every checkpoint.
+``default_objective_config(kind)``: losses, KDM), each resolved by
+:func:`hltp.config.resolve`. The resolved result, with the dataset's manifest hash
+and the teacher run, is saved as ``RUN/config.json`` and inside every checkpoint.
 
->>> cfg = resolve_train_config(None, ["train.lr=0.01"], {"epochs": 3})
+>>> cfg = resolve_section("train", TrainConfig(), None, {"train.lr": 0.01, "train.epochs": 5},
+...                       flags={"epochs": 3})
 >>> cfg.lr, cfg.epochs, cfg.batch_size
 (0.01, 3, 256)
 """
@@ -19,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hltp.config import apply_overrides, from_dict, merge, read_toml, renamed_keys, to_dict, to_toml
+from hltp.config import Overrides, from_dict, parse_overrides, read_toml, renamed_keys, resolve, to_dict, to_toml
 from hltp.errors import UserError
 
 
@@ -82,34 +83,35 @@ def _read_toml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def _split_overrides(overrides: list[str]) -> dict[str, list[str]]:
-    parts: dict[str, list[str]] = {name: [] for name in SECTIONS}
-    for item in overrides:
-        section, _, rest = item.partition(".")
+def _split_overrides(overrides: Overrides) -> dict[str, dict[str, Any]]:
+    parts: dict[str, dict[str, Any]] = {name: {} for name in SECTIONS}
+    for dotted, value in parse_overrides(overrides).items():
+        section, _, rest = dotted.partition(".")
         if section not in parts or not rest:
-            raise UserError(f"--set {item!r}: expected SECTION.KEY=VALUE with SECTION one of "
+            raise UserError(f"--set {dotted}={value}: expected SECTION.KEY=VALUE with SECTION one of "
                             f"{', '.join(SECTIONS)}")
-        parts[section].append(rest)
+        parts[section][rest] = value
     return parts
 
 
-def resolve_train_config(config_file: str | Path | None, overrides: list[str],
-                         flags: dict[str, Any]) -> TrainConfig:
-    """:class:`TrainConfig` from the TOML ``[train]`` table, ``--set train.*`` and CLI flags."""
-    cfg = TrainConfig()
-    if config_file:
-        cfg = merge(cfg, _read_toml(config_file).get("train", {}), prefix="train.")
-    cfg = apply_overrides(cfg, _split_overrides(overrides)["train"])
-    return merge(cfg, {k: v for k, v in flags.items() if v is not None})
+def resolve_section(section: str, default: Any, config_file: str | Path | None, overrides: Overrides,
+                    flags: dict[str, Any] | None = None) -> Any:
+    """``default`` with the TOML table ``[section]``, the ``--set section.*`` items and the
+    CLI ``flags`` applied, in :func:`hltp.config.resolve`'s order."""
+    table = _read_toml(config_file).get(section) if config_file else None
+    return resolve(default, table=table, overrides=_split_overrides(overrides)[section], flags=flags,
+                   prefix=f"{section}.")
 
 
-def resolve_section(section: str, default: Any, config_file: str | Path | None,
-                    overrides: list[str]) -> Any:
-    """``default`` with the TOML table ``[section]`` and ``--set section.*`` applied."""
-    cfg = default
-    if config_file:
-        cfg = merge(cfg, _read_toml(config_file).get(section, {}), prefix=f"{section}.")
-    return apply_overrides(cfg, _split_overrides(overrides)[section])
+def resolve_run(registry, kind: str, config_file: str | Path | None, overrides: Overrides,
+                flags: dict[str, Any] | None = None) -> tuple[TrainConfig, Any, Any]:
+    """``(train, model, objective)`` configs of a new run of ``kind``: each section's
+    defaults (:class:`TrainConfig`, ``registry.default_config(kind)``,
+    ``registry.default_objective_config(kind)``) resolved by :func:`resolve_section`;
+    the CLI ``flags`` are ``[train]``'s."""
+    return (resolve_section("train", TrainConfig(), config_file, overrides, flags),
+            resolve_section("model", registry.default_config(kind), config_file, overrides),
+            resolve_section("objective", registry.default_objective_config(kind), config_file, overrides))
 
 
 @dataclass

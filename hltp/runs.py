@@ -10,7 +10,7 @@ objectives of :mod:`hltp.objective_registry`); ``data`` anything with
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -20,13 +20,12 @@ from torch import nn
 
 from hltp import checkpoint as ck
 from hltp import objective_registry
-from hltp.config import from_dict, to_dict
+from hltp.config import Overrides, from_dict, to_dict
 from hltp.data.dataset import open_prepared
 from hltp.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
 from hltp.precision import check_precision
-from hltp.run_config import (RunConfig, check_data_fits, resolve_section, resolve_train_config, run_relative,
-                              stored_path)
+from hltp.run_config import RunConfig, check_data_fits, resolve_run, run_relative, stored_path
 from hltp.teacher_cache import taught_split, teacher_hash
 from hltp.models import registry as model_registry
 from hltp.threads import apply_threads
@@ -46,7 +45,11 @@ def open_data(data_dir: str | Path):
 
 @dataclass
 class TrainRequest:
-    """What ``hltp train`` asks for; ``None`` flags leave the config's value."""
+    """What ``hltp train`` asks for; ``None`` flags leave the config's value.
+
+    ``overrides`` are the ``--set`` items: strings as the command line gives them, or a
+    mapping of dotted keys to typed values (``{"train.lr": 3e-3, "model.hidden": 32}``).
+    """
 
     kind: str
     data: str
@@ -54,7 +57,7 @@ class TrainRequest:
     teacher: str | None = None
     alone: bool = False  # a student without a teacher (--no-teacher): no distillation
     config_file: str | None = None
-    overrides: list[str] = field(default_factory=list)
+    overrides: Overrides = ()
     epochs: int | None = None
     batch_size: int | None = None
     seed: int | None = None
@@ -149,11 +152,8 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     else:
         flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device,
                  "progress": req.progress, "threads": req.threads, "precision": req.precision}
-        train_cfg = resolve_train_config(req.config_file, req.overrides, flags)
-        model_cfg = resolve_section("model", registry.default_config(req.kind), req.config_file,
-                                    req.overrides)
-        objective_cfg = resolve_section("objective", registry.default_objective_config(req.kind),
-                                        req.config_file, req.overrides)
+        train_cfg, model_cfg, objective_cfg = resolve_run(registry, req.kind, req.config_file,
+                                                          req.overrides, flags)
         teacher_run, alone = req.teacher, req.alone
         if teacher_run:
             teacher_entry = {"run": run_relative(teacher_run, out)}

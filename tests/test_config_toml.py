@@ -15,7 +15,8 @@ from hltp.checkpoint import save_checkpoint
 from hltp.config import to_dict
 from hltp.models.registry import build_model, default_config
 from hltp.run_config import RunConfig
-from hltp.runs import TrainRequest, train
+from hltp import runs
+from hltp.runs import TrainRequest, prepare_trainer, train
 from hltp_export.runs import load_run
 
 
@@ -57,6 +58,34 @@ def test_a_run_writes_config_toml_that_config_accepts(tmp_path):
     for section in ("train", "model", "objective"):
         assert second[section] == first[section], section
     assert first["data"]["dir"] == "../memory"  # relative to the run folder
+
+
+def test_train_precedence_defaults_toml_set_flags(tmp_path, monkeypatch):
+    """hltp train: a flag wins over --set, which wins over the TOML (hltp.config.resolve)."""
+    toml = tmp_path / "t.toml"
+    toml.write_text("[train]\nepochs = 2\nlr = 0.1\nbatch_size = 8\n[model]\nhidden = 12\n")
+    resolved = {}
+
+    def fake_train(req):
+        trainer, _ = prepare_trainer(req, registry=tiny_registry, data=tiny_registry.MemoryData())
+        resolved.update(train=trainer.cfg.train, model=trainer.cfg.model)
+        return []
+
+    monkeypatch.setattr(runs, "train", fake_train)
+    assert cli.main(["train", "teacher", "--data", str(tmp_path / "memory"), "--out", str(tmp_path / "r"),
+                     "--config", str(toml), "--set", "train.epochs=3", "--set", "train.lr=0.01",
+                     "--set", "model.hidden=10", "--epochs", "1", "--no-progress"]) == 0
+    tc = resolved["train"]
+    assert (tc.epochs, tc.lr, tc.batch_size, tc.seed) == (1, 0.01, 8, 0)  # flag, --set, TOML, default
+    assert resolved["model"]["hidden"] == 10
+
+
+def test_train_request_takes_typed_overrides(tmp_path):
+    typed = _run(tmp_path / "typed", overrides={"train.lr": 0.005, "model.hidden": 8, "train.progress": False})
+    text = _run(tmp_path / "text", overrides=["train.lr=0.005", "model.hidden=8", "train.progress=false"])
+    for section in ("train", "model", "objective"):
+        assert typed[section] == text[section], section
+    assert typed["train"]["lr"] == 0.005 and typed["model"]["hidden"] == 8
 
 
 def test_a_run_folder_moved_with_its_data_still_finds_it(tmp_path):

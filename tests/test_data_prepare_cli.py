@@ -48,6 +48,24 @@ def test_cli_prepare_config_file_and_overrides(tmp_path, ngsim_file):
     assert cfg["read"]["max_lane"] == 3
 
 
+def test_cli_prepare_precedence_defaults_toml_set_flags(tmp_path):
+    """hltp prepare: a flag wins over --set, which wins over the TOML (hltp.config.resolve)."""
+    from hltp.cli import build_parser
+    from hltp.cli.prepare import build_config
+
+    toml = tmp_path / "prep.toml"
+    toml.write_text("[splits]\nseed = 1\npercent = [60, 20, 20]\n[maneuvers]\nbrake_ratio = 0.6\n"
+                    "[samples]\nrequire_full_future = true\n")
+    args = build_parser().parse_args([
+        "prepare", "--format", "ngsim", "--input", "x", "--out", "y", "--config", str(toml),
+        "--set", "splits.seed=2", "--set", "maneuvers.brake_ratio=0.7", "--seed", "3",
+        "--set", "samples.require_full_future=true", "--no-full-future"])
+    cfg = build_config(args)
+    assert cfg.splits.seed == 3 and cfg.samples.require_full_future is False  # the flags
+    assert cfg.maneuvers.brake_ratio == 0.7                                     # --set over the TOML
+    assert cfg.splits.percent == (60, 20, 20)                                   # the TOML over the default
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--splits", "50,50"], "three"),
     (["--speed-thresholds", "0,30"], "one value per speed band"),

@@ -12,7 +12,7 @@ from model_batches import (assert_batched_equals_each_alone, assert_every_parame
 
 from hltp.data.synthetic import synthetic_batch
 
-from hltp.config import apply_overrides, from_dict, to_dict
+from hltp.config import from_dict, resolve, to_dict
 from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig
 
@@ -134,15 +134,15 @@ def test_snn_ablation_flags_reach_the_layer():
 
 
 def test_config_round_trips_and_overrides():
-    cfg = apply_overrides(StudentConfig(), ["neuron=recurrent", "fourier=false", "decoder.hidden=32"])
+    cfg = resolve(StudentConfig(), overrides=["neuron=recurrent", "fourier=false", "decoder.hidden=32"])
     assert (cfg.neuron, cfg.fourier, cfg.decoder.hidden) == ("recurrent", False, 32)
     assert from_dict(StudentConfig, to_dict(cfg)) == cfg
     with pytest.raises(ValueError, match="neuron"):
         Student(StudentConfig(neuron="lif"))
-    cfg = apply_overrides(StudentConfig(), ["decoder.kind=spiking", "readout=spikes"])
+    cfg = resolve(StudentConfig(), overrides=["decoder.kind=spiking", "readout=spikes"])
     assert (cfg.decoder.kind, cfg.readout) == ("spiking", "spikes")
     with pytest.raises(Exception, match="lstm"):
-        apply_overrides(StudentConfig(), ["decoder.kind=gru"])
+        resolve(StudentConfig(), overrides=["decoder.kind=gru"])
     with pytest.raises(ValueError, match="spiking student"):
         Student(StudentConfig(neuron="recurrent", readout="spikes"))
     with pytest.raises(ValueError, match="basis"):

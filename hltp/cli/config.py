@@ -27,16 +27,10 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hltp.config import to_dict, to_toml
-    from hltp.models import registry
-    from hltp.objective_registry import default_objective_config
-    from hltp.run_config import resolve_section, resolve_train_config
+    from hltp.run_config import SECTIONS, resolve_run
+    from hltp.runs import DEFAULT_REGISTRY
 
-    tables = {
-        "train": to_dict(resolve_train_config(args.config, args.overrides, {})),
-        "model": to_dict(resolve_section("model", registry.default_config(args.kind), args.config,
-                                         args.overrides)),
-        "objective": to_dict(resolve_section("objective", default_objective_config(args.kind),
-                                             args.config, args.overrides)),
-    }
+    configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides)
+    tables = {name: to_dict(cfg) for name, cfg in zip(SECTIONS, configs)}
     print(f"# hltp train {args.kind}: defaults < --config < --set\n" + to_toml(tables), end="")
     return 0

@@ -74,7 +74,8 @@ def register(subparsers) -> None:
     p.add_argument("--peripheral-weights", metavar="W,...",
                    help="weight of agents outside the central field per band (default 0.7,0.6,0.5,0.4)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override any config value, e.g. maneuvers.brake_ratio=0.75")
+                   help="override any config value, e.g. maneuvers.brake_ratio=0.75 (repeatable; over "
+                        "--config, under the flags above)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="progress bars")
     _read_option_flags(p)
@@ -83,14 +84,12 @@ def register(subparsers) -> None:
 
 
 def build_config(args: argparse.Namespace):
-    """Defaults < --config TOML < explicit flags < --set."""
-    from hltp.config import apply_overrides, load_toml, merge
+    """The :class:`PrepareConfig` of ``args``: defaults < --config TOML < --set < explicit flags
+    (:func:`hltp.config.resolve`)."""
+    from hltp.config import read_toml, resolve
     from hltp.data.prepare import PrepareConfig
     from hltp.data.splits import parse_splits
 
-    cfg = PrepareConfig()
-    if args.config:
-        cfg = load_toml(args.config, cfg)
     flags: dict[str, dict] = {"read": {}, "samples": {}, "maneuvers": {}, "splits": {}, "pooling": {}}
     for name, value in vars(args).items():
         if name.startswith("read_") and value is not None:
@@ -112,8 +111,8 @@ def build_config(args: argparse.Namespace):
                       ("peripheral_weights", "peripheral_weight")):
         if getattr(args, flag) is not None:
             flags["pooling"][key] = getattr(args, flag)
-    cfg = merge(cfg, {k: v for k, v in flags.items() if v})
-    return apply_overrides(cfg, args.set)
+    return resolve(PrepareConfig(), table=read_toml(args.config) if args.config else None,
+                   overrides=args.set, flags=flags)
 
 
 def _print_summary(manifest: dict, hit: bool) -> None:

@@ -33,7 +33,7 @@ def register(subparsers) -> None:
                    help="SimulationConfig values (keys as in the .summary.json 'config')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config value, e.g. --set drivers.truck_fraction=0.1 "
-                        "(repeatable; applied last)")
+                        "(repeatable; over --config, under the flags above)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar")
     add_threads_argument(p)
@@ -41,16 +41,12 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.config import apply_overrides, load_toml, merge
+    from hltp.config import read_toml, resolve
     from hltp.data.simulate import SimulationConfig
     from hltp.data.simulate_output import simulate_to_folder
 
-    cfg = SimulationConfig()
-    if args.config:
-        cfg = load_toml(args.config, cfg)
-    flags = {k: getattr(args, k) for k in ("minutes", "lanes", "seed", "name", "ramp")}
-    cfg = merge(cfg, {k: v for k, v in flags.items() if v is not None})
-    cfg = apply_overrides(cfg, args.set)
+    cfg = resolve(SimulationConfig(), table=read_toml(args.config) if args.config else None, overrides=args.set,
+                  flags={k: getattr(args, k) for k in ("minutes", "lanes", "seed", "name", "ramp")})
     start = time.perf_counter()
     path, summary_path, summary = simulate_to_folder(cfg, args.out, progress=args.progress)
     seconds = time.perf_counter() - start

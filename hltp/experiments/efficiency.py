@@ -11,6 +11,7 @@ table (its student has one LSTM decoder reading features).
 
 from __future__ import annotations
 
+from hltp.config import Overrides
 from hltp.errors import UserError
 from hltp.experiments import specs
 from hltp.experiments.complexity import COST_HEAD, cost_cells, cost_columns, measure
@@ -39,10 +40,10 @@ def variant_spec(label: str) -> RunSpec:
     return RunSpec(name, "student", overrides, teacher=specs.TEACHER)
 
 
-def unavailable(overrides: tuple[str, ...]) -> str | None:
+def unavailable(overrides: Overrides) -> str | None:
     """Why this version's student cannot be built with ``overrides`` (``None``: it can)."""
     try:
-        resolve_section("model", default_config("student"), None, list(overrides))
+        resolve_section("model", default_config("student"), None, overrides)
     except UserError as e:
         return str(e)
     return None
