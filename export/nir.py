@@ -24,9 +24,12 @@ What NIR can and cannot express:
   node without that metadata (a genuine reset-to-value neuron fasnn cannot run);
 * it has no node for the **Fourier features** (the spectrum of ``V_pre``) nor
   for the surrogate gradient, the threshold floor or the adaptive-threshold
-  flag: these travel in the node metadata (``fourier``, ``spectrum``, ``window``,
-  ``w_g``, ``s``, ``min_threshold``, ``adaptive_threshold``, and the exact
-  ``eta`` and ``dt`` so that ``beta`` is recomputed bit for bit).
+  flag: these travel in the node metadata: the layer's ``fourier``, ``spectrum``,
+  ``window`` and ``adaptive_threshold``, the neuron's whole
+  :class:`fasnn.NeuronConfig` (``threshold``, ``eta``, ``dt``, ``rest``, ``w_g``,
+  ``s``, ``min_threshold``: the exact ``eta`` and ``dt`` so that ``beta`` is
+  recomputed bit for bit) and ``beta`` itself; :func:`lif_neuron_config` reads
+  the config back.
 
 >>> import torch, fasnn
 >>> torch.manual_seed(0) and None
@@ -47,6 +50,8 @@ from typing import Any
 import numpy as np
 import torch
 
+import fasnn
+
 RESET_KEY = "reset"
 SUBTRACT = "subtract"
 
@@ -60,16 +65,31 @@ def lif_node(neuron, extra: dict[str, Any] | None = None) -> Any:
     parameters in the metadata, plus ``extra``)."""
     import nir
 
-    h = neuron.size
+    h, cfg = neuron.size, neuron.neuron_config
     beta = float(neuron.beta)
-    tau = np.full(h, neuron.dt / (1.0 - beta), dtype=np.float32)
-    meta = {
-        RESET_KEY: SUBTRACT, "eta": neuron.eta, "dt": neuron.dt, "beta": beta,
-        "adaptive_threshold": bool(neuron.adaptive_threshold), "min_threshold": neuron.min_threshold,
-        "w_g": neuron.spike_grad.w_g, "s": neuron.spike_grad.s, **(extra or {}),
-    }
-    return nir.LIF(tau=tau, r=tau / np.float32(neuron.dt), v_leak=np.full(h, float(neuron.rest), dtype=np.float32),
+    tau = np.full(h, cfg.dt / (1.0 - beta), dtype=np.float32)
+    meta = {RESET_KEY: SUBTRACT, **cfg.to_dict(), "beta": beta,
+            "adaptive_threshold": bool(neuron.adaptive_threshold), **(extra or {})}
+    return nir.LIF(tau=tau, r=tau / np.float32(cfg.dt), v_leak=np.full(h, cfg.rest, dtype=np.float32),
                    v_threshold=_numpy(neuron.threshold), v_reset=np.zeros(h, dtype=np.float32), metadata=meta)
+
+
+def lif_neuron_config(lif) -> fasnn.NeuronConfig:
+    """The :class:`fasnn.NeuronConfig` of a NIR LIF: the one :func:`lif_node` stores in its
+    metadata, else (a graph of another tool) what its arrays imply, fasnn's defaults for the rest."""
+    meta = dict(lif.metadata or {})
+    if meta.get(RESET_KEY) != SUBTRACT:
+        raise ValueError("this NIR LIF resets to v_reset; fasnn neurons reset by subtracting the "
+                         "threshold, so the graph cannot be run by fasnn exactly")
+    thresholds = np.asarray(lif.v_threshold, dtype=np.float32)  # (H,)
+    known = {k: float(meta[k]) for k in fasnn.NeuronConfig.__dataclass_fields__ if k in meta}
+    dt = known.setdefault("dt", 1.0)
+    if "eta" not in known:  # invert the Euler step of lif_node
+        known["eta"] = float(-dt / np.log(1.0 - dt / _uniform(np.asarray(lif.tau), "time constant")))
+    known.setdefault("rest", _uniform(np.asarray(lif.v_leak), "rest voltage"))
+    known.setdefault("threshold", float(thresholds.max()))
+    known.setdefault("min_threshold", min(fasnn.NeuronConfig.min_threshold, float(thresholds.min())))
+    return fasnn.NeuronConfig(**known)
 
 
 def to_nir(layer) -> Any:
@@ -102,25 +122,16 @@ def _uniform(values: np.ndarray, what: str) -> float:
 
 def from_nir(graph) -> "torch.nn.Module":
     """A ``fasnn.FASNN`` from a graph made by :func:`to_nir` (or read back by ``nir.read``)."""
-    import fasnn
-
     kinds = {name: type(node).__name__ for name, node in graph.nodes.items()}
     affines = [n for n, k in kinds.items() if k == "Affine"]
     lifs = [n for n, k in kinds.items() if k == "LIF"]
     if len(affines) != 1 or len(lifs) != 1:
         raise ValueError(f"expected one Affine and one LIF node, got {kinds}")
     syn, lif = graph.nodes[affines[0]], graph.nodes[lifs[0]]
+    neuron_config = lif_neuron_config(lif)
     meta = dict(lif.metadata or {})
-    if meta.get(RESET_KEY) != SUBTRACT:
-        raise ValueError("this NIR LIF resets to v_reset; fasnn neurons reset by subtracting the "
-                         "threshold, so the graph cannot be run by fasnn exactly")
     weight = np.asarray(syn.weight, dtype=np.float32)  # (H, F)
     hidden, in_features = weight.shape
-    dt = float(meta.get("dt", 1.0))
-    if "eta" in meta:
-        eta = float(meta["eta"])
-    else:  # a graph without our metadata: invert the Euler step of to_nir
-        eta = -dt / np.log(1.0 - dt / _uniform(np.asarray(lif.tau), "time constant"))
     window = int(meta.get("window", -1))
     has_bias = bool((syn.metadata or {}).get("has_bias", True))
     thresholds = np.asarray(lif.v_threshold, dtype=np.float32)  # (H,)
@@ -128,11 +139,7 @@ def from_nir(graph) -> "torch.nn.Module":
         in_features, hidden,
         adaptive_threshold=bool(meta.get("adaptive_threshold", True)),
         fourier=bool(meta.get("fourier", False)), spectrum=str(meta.get("spectrum", "paper")),
-        window=None if window < 0 else window, bias=has_bias,
-        threshold=float(thresholds.max()), eta=eta, dt=dt,
-        rest=_uniform(np.asarray(lif.v_leak), "rest voltage"),
-        w_g=float(meta.get("w_g", 0.5)), s=float(meta.get("s", 1.0)),
-        min_threshold=float(meta.get("min_threshold", min(1e-3, float(thresholds.min())))),
+        window=None if window < 0 else window, bias=has_bias, neuron_config=neuron_config,
     )
     with torch.no_grad():
         layer.synapse.weight.copy_(torch.from_numpy(weight))
@@ -144,8 +151,6 @@ def from_nir(graph) -> "torch.nn.Module":
 
 def fasnn_layers(model: torch.nn.Module) -> list[tuple[str, torch.nn.Module]]:
     """(name, layer) of every ``fasnn.FASNN`` in ``model``."""
-    import fasnn
-
     return [(n, m) for n, m in model.named_modules() if isinstance(m, fasnn.FASNN)]
 
 

@@ -43,7 +43,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from hltp_export.nir import RESET_KEY, SUBTRACT, _numpy, lif_node
+import fasnn
+from hltp_export.nir import _numpy, lif_neuron_config, lif_node
 
 
 def decoder_to_nir(traj) -> Any:
@@ -81,16 +82,15 @@ def decoder_from_nir(graph, code_width: int | None = None):
 
     nodes, meta = graph.nodes, dict(graph.metadata or {})
     lif = nodes["neuron"]
+    neuron_config = lif_neuron_config(lif)
     lif_meta = dict(lif.metadata or {})
-    if lif_meta.get(RESET_KEY) != SUBTRACT:
-        raise ValueError("this NIR LIF resets to v_reset; fasnn neurons reset by subtracting the threshold")
     weight = np.asarray(nodes["synapse"].weight, dtype=np.float32)  # (D, F + K)
     hidden, width = weight.shape
     features = int(meta.get("encoding_features", width if code_width is None else width - code_width))
     traj = SpikingTrajectory(features, width - features, hidden=hidden, fut_steps=int(meta["steps"]))
     cell, readout = traj.cell, traj.readout
-    cell.neuron.dt, cell.neuron.eta = float(lif_meta["dt"]), float(lif_meta["eta"])
-    cell.neuron.min_threshold = float(lif_meta["min_threshold"])
+    cell.neuron = fasnn.AdaptiveLeaky(hidden, adaptive_threshold=bool(lif_meta.get("adaptive_threshold", True)),
+                                      neuron_config=neuron_config)
     with torch.no_grad():
         cell.neuron.beta.fill_(float(lif_meta["beta"]))
         cell.synapse.weight.copy_(torch.from_numpy(weight[:, :features]))

@@ -61,14 +61,12 @@ partial window. Start the next window from :func:`init_state` again.
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
-from fasnn.fourier import DFTState
+from fasnn.fourier import DFTState, spectrum_features
 from fasnn.functional import IntegratorState, NeuronState
-from fasnn.layer import FASNNState
+from fasnn.layer import FASNNState, readout_features
 from hltp.errors import UserError
-from hltp.models.student import ENCODING_SLOPE
 from hltp.models.visual_pooling import pooled_visual
 
 
@@ -130,19 +128,14 @@ class StudentStep(nn.Module):
         x_t = pooled.flatten(1)  # (B, A * 4), agent-major as in the sequence path
         dft = DFTState(named["dft_re"], named["dft_im"], named["step"]) if snn.fourier else None
         spike, v_pre, nxt = snn.step(x_t, FASNNState(NeuronState(named["v"]), dft))
-        spec = None
-        if snn.fourier:
-            spec = (snn.spectrum(nxt) / self.window**2).permute(1, 0, 2).flatten(1)  # (B, K * H)
+        spec = spectrum_features(snn.spectrum(nxt), self.window) if snn.fourier else None  # (B, K * H)
         if student.cfg.readout == "spikes":
             readout_v, _ = student.spike_readout.step(spike, IntegratorState(named["readout_v"]))  # (B, E)
-            enc = readout_v if spec is None else readout_v + student.project(spec)
+            enc = student.head(readout_v, spec)
             carried = readout_v.clone()  # the integrator's next state, its own output
         else:
             carried = named["spike_count"] + spike
-            # The features of fasnn.FASNNOutput.features, from the running state.
-            parts = [carried / self.window, v_pre] + ([] if spec is None else [spec])  # (B, H) ... (B, K * H)
-            enc = student.project(torch.cat(parts, dim=1))
-        enc = F.leaky_relu(enc, ENCODING_SLOPE)  # (B, E)
+            enc = student.head(readout_features(carried / self.window, v_pre, spec))  # (B, E)
         pos = visual_t[:, 0, :2]  # (B, 2), == hist[:, t] (agent 0's S)
         drift = pos - named["prev_pos"] if student.cfg.velocity_anchor else None  # (B, 2)
         pred = student.decoder(enc, drift=drift)

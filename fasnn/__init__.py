@@ -5,6 +5,7 @@ Public names:
 * :class:`FASNN` — the layer (synapse + neuron + optional Fourier features),
   with :class:`FASNNOutput` and :class:`FASNNState`;
 * :class:`AdaptiveLeaky` — the neuron, an ``snntorch.Leaky`` with explicit state;
+* :class:`NeuronConfig` — the neuron's constants (frozen, validated), taken by every layer;
 * :func:`exp_surrogate` — the paper's exponential surrogate gradient;
 * :class:`RecurrentFASNN` — a spiking cell with a recurrent synapse on its spikes,
   with :class:`RecurrentOutput` and :class:`RecurrentState`;
@@ -14,11 +15,12 @@ Public names:
 * :mod:`fasnn.functional` and :mod:`fasnn.fourier` — the pure step functions.
 """
 
+from .config import NeuronConfig
 from .flat_step import FlatStep
-from .fourier import DFTState, dft_step, voltage_spectrum
+from .fourier import DFTState, dft_step, spectrum_features, voltage_spectrum
 from .functional import (IntegratorState, NeuronParams, NeuronState, RecurrentState, integrator_step,
                          leaky_step, recurrent_step)
-from .layer import FASNN, FASNNOutput, FASNNState
+from .layer import FASNN, FASNNOutput, FASNNState, readout_features
 from .neuron import AdaptiveLeaky
 from .readout import LeakyIntegrator, LeakyReadout
 from .recurrent import RecurrentFASNN, RecurrentOutput
@@ -28,8 +30,10 @@ __all__ = [
     "FASNN",
     "FASNNOutput",
     "FASNNState",
+    "readout_features",
     "FlatStep",
     "AdaptiveLeaky",
+    "NeuronConfig",
     "RecurrentFASNN",
     "RecurrentOutput",
     "RecurrentState",
@@ -47,5 +51,6 @@ __all__ = [
     "DFTState",
     "dft_step",
     "voltage_spectrum",
+    "spectrum_features",
 ]
 __version__ = "0.1.0"

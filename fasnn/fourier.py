@@ -123,3 +123,10 @@ def dft_step(v_pre: Tensor, state: DFTState, window: int) -> DFTState:
 def dft_spectrum(state: DFTState, kind: str = "paper") -> Tensor:
     """Spectrum (K, B, H) of the running sums in ``state``."""
     return spectrum_from_parts(torch.stack([state.re, state.im]), kind)  # parts (2, K, B, H)
+
+
+def spectrum_features(spectrum: Tensor, steps: int) -> Tensor:
+    """A spectrum (K, B, H) of ``steps`` steps as per-sample features (B, K * H), divided by
+    ``steps**2`` (so their scale does not grow with the window), frequency-major: column
+    ``k H + h`` is frequency k of neuron h."""
+    return (spectrum / steps**2).permute(1, 0, 2).flatten(1)  # (B, K, H) -> (B, K * H)

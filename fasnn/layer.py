@@ -54,7 +54,9 @@ from typing import NamedTuple
 import torch
 from torch import Tensor, nn
 
-from .fourier import DFTState, check_spectrum, dft_init, dft_spectrum, dft_step, voltage_spectrum
+from .fourier import (DFTState, check_spectrum, dft_init, dft_spectrum, dft_step, spectrum_features,
+                      voltage_spectrum)
+from .config import NeuronConfig
 from .functional import NeuronState
 from .neuron import AdaptiveLeaky
 
@@ -80,17 +82,21 @@ class FASNNOutput(NamedTuple):
         the spectrum divided by ``T**2`` (so its scale does not grow with T),
         frequency-major: column ``2 H + k H + h`` is frequency k of neuron h.
         """
-        parts = [self.spikes.mean(dim=0), self.voltage[-1]]  # (B, H) each
-        if self.spectrum is not None:
-            parts.append(self.spectrum_features())  # (B, K * H)
-        return torch.cat(parts, dim=1)
+        spectrum = None if self.spectrum is None else self.spectrum_features()
+        return readout_features(self.spikes.mean(dim=0), self.voltage[-1], spectrum)
 
     def spectrum_features(self) -> Tensor:
         """(B, K * H) the spectrum divided by ``T**2``, frequency-major (the tail of :meth:`features`)."""
         if self.spectrum is None:
             raise ValueError("this output carries no spectrum (fourier=False)")
-        steps, batch, _ = self.spikes.shape
-        return (self.spectrum / steps**2).permute(1, 0, 2).reshape(batch, -1)  # (B, K, H) -> (B, K * H)
+        return spectrum_features(self.spectrum, self.spikes.shape[0])
+
+
+def readout_features(rate: Tensor, v_last: Tensor, spectrum: Tensor | None = None) -> Tensor:
+    """The columns of :meth:`FASNNOutput.features` from their parts: spike rate (B, H), last
+    pre-firing voltage (B, H) and, with Fourier features, :func:`fasnn.fourier.spectrum_features`
+    (B, K * H). A step-by-step host builds the same vector from its running state."""
+    return torch.cat([rate, v_last] + ([] if spectrum is None else [spectrum]), dim=1)
 
 
 class FASNN(nn.Module):
@@ -105,7 +111,8 @@ class FASNN(nn.Module):
         window: steps per Fourier window. Needed by :meth:`step` with Fourier
             features; when given, sequences must have exactly ``window`` steps.
         bias: bias of the synaptic ``Linear``.
-        threshold, eta, dt, rest, w_g, s, min_threshold: passed to :class:`AdaptiveLeaky`.
+        neuron_config, **constants: the neuron's constants, passed to :class:`AdaptiveLeaky`
+            (:class:`~fasnn.NeuronConfig`, its fields as keywords overriding it).
     """
 
     def __init__(
@@ -118,13 +125,8 @@ class FASNN(nn.Module):
         spectrum: str = "paper",
         window: int | None = None,
         bias: bool = True,
-        threshold: float = 1.0,
-        eta: float = 1.0,
-        dt: float = 1.0,
-        rest: float = 0.0,
-        w_g: float = 0.5,
-        s: float = 1.0,
-        min_threshold: float = 1e-3,
+        neuron_config: NeuronConfig | None = None,
+        **constants: float,
     ) -> None:
         super().__init__()
         if in_features < 1 or hidden_features < 1:
@@ -137,10 +139,8 @@ class FASNN(nn.Module):
         self.spectrum_kind = check_spectrum(spectrum)
         self.window = window
         self.synapse = nn.Linear(in_features, hidden_features, bias=bias)
-        self.neuron = AdaptiveLeaky(
-            hidden_features, adaptive_threshold=adaptive_threshold, threshold=threshold,
-            eta=eta, dt=dt, rest=rest, w_g=w_g, s=s, min_threshold=min_threshold,
-        )
+        self.neuron = AdaptiveLeaky(hidden_features, adaptive_threshold=adaptive_threshold,
+                                    neuron_config=neuron_config, **constants)
 
     def extra_repr(self) -> str:
         return f"fourier={self.fourier}, spectrum={self.spectrum_kind!r}, window={self.window}"

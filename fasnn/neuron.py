@@ -33,6 +33,7 @@ import snntorch
 import torch
 from torch import Tensor
 
+from .config import NeuronConfig, resolve_neuron_config
 from .functional import NeuronParams, NeuronState, decay, leaky_step
 from .surrogate import exp_surrogate
 
@@ -49,12 +50,10 @@ class AdaptiveLeaky(snntorch.Leaky):
     Args:
         size: number of neurons H.
         adaptive_threshold: learn ``U0`` per neuron (AST) or keep it fixed.
-        threshold: initial ``U0`` (> 0).
-        eta: leak time constant (> 0); ``beta = exp(-dt / eta)``.
-        dt: time step (> 0).
-        rest: equilibrium voltage ``U``.
-        w_g, s: surrogate-gradient width and scale (> 0), see :mod:`fasnn.surrogate`.
-        min_threshold: floor applied to ``U0`` in the forward pass (> 0).
+        neuron_config: the neuron's constants (:class:`~fasnn.NeuronConfig`: initial
+            ``threshold`` U0, leak ``eta``, step ``dt``, ``rest`` voltage U, surrogate
+            ``w_g`` and ``s``, ``min_threshold``); default ``NeuronConfig()``.
+        **constants: any of those fields, overriding ``neuron_config``'s.
 
     Call ``neuron(current, state)`` with current (B, H) and a
     :class:`~fasnn.functional.NeuronState` (or ``None`` for the rest state);
@@ -66,35 +65,36 @@ class AdaptiveLeaky(snntorch.Leaky):
         size: int,
         *,
         adaptive_threshold: bool = True,
-        threshold: float = 1.0,
-        eta: float = 1.0,
-        dt: float = 1.0,
-        rest: float = 0.0,
-        w_g: float = 0.5,
-        s: float = 1.0,
-        min_threshold: float = 1e-3,
+        neuron_config: NeuronConfig | None = None,
+        **constants: float,
     ) -> None:
         if size < 1:
             raise ValueError(f"size must be a positive number of neurons, got {size}")
-        if not threshold > 0:
-            raise ValueError(f"threshold U0 must be positive, got {threshold}")
-        if not 0 < min_threshold <= threshold:
-            raise ValueError(f"min_threshold must be in (0, threshold], got {min_threshold}")
-        beta = decay(dt, eta)
+        cfg = resolve_neuron_config(neuron_config, constants)
         super().__init__(
-            beta=beta,
-            threshold=torch.full((size,), float(threshold)),
-            spike_grad=exp_surrogate(w_g, s),
+            beta=decay(cfg.dt, cfg.eta),
+            threshold=torch.full((size,), cfg.threshold),
+            spike_grad=exp_surrogate(cfg.w_g, cfg.s),
             learn_threshold=adaptive_threshold,
             reset_mechanism="subtract",
         )
         _unregister(self)
-        self.register_buffer("rest", torch.tensor(float(rest)))
+        self.register_buffer("rest", torch.tensor(cfg.rest))
         self.size = size
         self.adaptive_threshold = adaptive_threshold
-        self.eta = float(eta)
-        self.dt = float(dt)
-        self.min_threshold = float(min_threshold)
+        self.neuron_config = cfg
+
+    @property
+    def eta(self) -> float:
+        return self.neuron_config.eta
+
+    @property
+    def dt(self) -> float:
+        return self.neuron_config.dt
+
+    @property
+    def min_threshold(self) -> float:
+        return self.neuron_config.min_threshold
 
     def extra_repr(self) -> str:
         return (f"{self.size}, adaptive_threshold={self.adaptive_threshold}, eta={self.eta}, "

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor, nn
 
+from .config import NeuronConfig
 from .functional import RecurrentState
 from .neuron import AdaptiveLeaky
 
@@ -57,8 +58,8 @@ class RecurrentFASNN(nn.Module):
         recurrent_scale: the recurrent weights start uniform in
             ``±recurrent_scale / sqrt(H)``; small values start the cell close to
             a feed-forward one, which trains more easily.
-        adaptive_threshold, threshold, eta, dt, rest, w_g, s, min_threshold:
-            passed to :class:`AdaptiveLeaky`.
+        adaptive_threshold, neuron_config, **constants: passed to :class:`AdaptiveLeaky`
+            (:class:`~fasnn.NeuronConfig`, its fields as keywords overriding it).
     """
 
     def __init__(
@@ -69,13 +70,8 @@ class RecurrentFASNN(nn.Module):
         bias: bool = True,
         recurrent_scale: float = 0.5,
         adaptive_threshold: bool = True,
-        threshold: float = 1.0,
-        eta: float = 1.0,
-        dt: float = 1.0,
-        rest: float = 0.0,
-        w_g: float = 0.5,
-        s: float = 1.0,
-        min_threshold: float = 1e-3,
+        neuron_config: NeuronConfig | None = None,
+        **constants: float,
     ) -> None:
         super().__init__()
         if in_features < 1 or hidden_features < 1:
@@ -88,10 +84,8 @@ class RecurrentFASNN(nn.Module):
         self.recurrent = nn.Linear(hidden_features, hidden_features, bias=False)
         bound = recurrent_scale / hidden_features**0.5
         nn.init.uniform_(self.recurrent.weight, -bound, bound)
-        self.neuron = AdaptiveLeaky(
-            hidden_features, adaptive_threshold=adaptive_threshold, threshold=threshold,
-            eta=eta, dt=dt, rest=rest, w_g=w_g, s=s, min_threshold=min_threshold,
-        )
+        self.neuron = AdaptiveLeaky(hidden_features, adaptive_threshold=adaptive_threshold,
+                                    neuron_config=neuron_config, **constants)
 
     def init_state(self, batch_size: int) -> RecurrentState:
         """Rest voltage and no previous spikes, for ``batch_size`` samples."""

@@ -119,6 +119,15 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
     return value
 
 
+def _checked(make, kwargs: dict[str, Any], prefix: str):
+    """``make(**kwargs)``; a dataclass that validates itself (e.g. ``fasnn.NeuronConfig``)
+    raises ValueError, which becomes a :class:`UserError` naming the table."""
+    try:
+        return make(**kwargs)
+    except ValueError as err:
+        raise UserError(f"config {prefix.rstrip('.') or 'value'}: {err}") from None
+
+
 def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     """Build dataclass ``cls`` from a (nested) mapping; unknown keys are errors."""
     hints = typing.get_type_hints(cls)
@@ -127,7 +136,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     if unknown:
         raise _unknown_keys(unknown, names, prefix)
     kwargs = {k: _coerce(hints[k], v, prefix + k) for k, v in data.items()}
-    return cls(**kwargs)
+    return _checked(cls, kwargs, prefix)
 
 
 def merge(cfg: T, data: Mapping[str, Any], prefix: str = "") -> T:
@@ -143,7 +152,7 @@ def merge(cfg: T, data: Mapping[str, Any], prefix: str = "") -> T:
             changes[key] = merge(current, value, prefix=f"{prefix}{key}.")
         else:
             changes[key] = _coerce(hints[key], value, prefix + key)
-    return dataclasses.replace(cfg, **changes)
+    return _checked(lambda **kw: dataclasses.replace(cfg, **kw), changes, prefix)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

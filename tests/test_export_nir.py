@@ -15,7 +15,7 @@ from hltp.config import to_dict
 from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig
 from hltp_export.cli import main as export_main
-from hltp_export.nir import from_nir, to_nir
+from hltp_export.nir import from_nir, lif_neuron_config, to_nir
 
 
 @pytest.mark.parametrize("adaptive, fourier", [(True, True), (False, False), (True, False)])
@@ -35,6 +35,27 @@ def test_round_trip_through_file_gives_identical_spikes(tmp_path: Path, adaptive
     assert (want.spectrum is None) == (got.spectrum is None) == (not fourier)
     assert back.neuron.adaptive_threshold == adaptive
     assert (back.synapse.bias is None) == (not adaptive)
+    assert back.neuron.neuron_config == layer.neuron.neuron_config  # from the node's metadata
+
+
+def test_neuron_config_travels_as_metadata_and_comes_back_whole() -> None:
+    cfg = fasnn.NeuronConfig(threshold=0.8, eta=3.0, dt=0.25, rest=-0.1, w_g=0.3, s=2.0, min_threshold=0.01)
+    graph = to_nir(fasnn.FASNN(2, 3, fourier=False, neuron_config=cfg))
+    meta = graph.nodes["neuron"].metadata
+    assert {k: meta[k] for k in cfg.to_dict()} == cfg.to_dict()
+    assert lif_neuron_config(graph.nodes["neuron"]) == cfg
+    back = from_nir(graph)
+    assert back.neuron.neuron_config == cfg
+    assert (back.neuron.spike_grad.w_g, back.neuron.spike_grad.s) == (0.3, 2.0)
+
+
+def test_a_foreign_lif_without_our_constants_gets_them_from_its_arrays() -> None:
+    graph = to_nir(fasnn.FASNN(2, 3, fourier=False, eta=2.0, rest=0.2))
+    lif = graph.nodes["neuron"]
+    lif.metadata = {"reset": "subtract"}  # only the reset convention survives
+    cfg = lif_neuron_config(lif)
+    assert cfg.eta == pytest.approx(2.0, rel=1e-6)  # inverted from tau with dt = 1
+    assert cfg.rest == pytest.approx(0.2) and cfg.w_g == fasnn.NeuronConfig().w_g
 
 
 def test_lif_parameters_follow_the_euler_convention() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -9,7 +10,7 @@ import snntorch
 from snntorch import utils as snn_utils
 import torch
 
-from fasnn import FASNN, AdaptiveLeaky
+from fasnn import FASNN, AdaptiveLeaky, NeuronConfig, RecurrentFASNN
 
 HALF_LIFE = math.log(2.0)  # dt with eta = 1 gives beta = exp(-ln 2) = 0.5
 
@@ -170,3 +171,27 @@ def test_wrong_current_shape_names_the_expected_shape() -> None:
         neuron(torch.zeros(2, 5))
     with pytest.raises(ValueError, match=r"expected current of shape \(B, 4\), got \(4,\)"):
         neuron(torch.zeros(4))
+
+
+def test_neuron_config_is_one_source_for_every_layer() -> None:
+    cfg = NeuronConfig(threshold=0.7, eta=2.0, w_g=0.3)
+    by_config = AdaptiveLeaky(3, neuron_config=cfg)
+    by_keywords = AdaptiveLeaky(3, threshold=0.7, eta=2.0, w_g=0.3)
+    assert by_config.neuron_config == by_keywords.neuron_config == cfg
+    assert by_config.beta.item() == pytest.approx(math.exp(-0.5))
+    assert by_config.spike_grad.w_g == 0.3 and torch.equal(by_config.threshold, torch.full((3,), 0.7))
+    # keywords override the config's fields; the layers pass both through
+    assert AdaptiveLeaky(3, neuron_config=cfg, eta=4.0).neuron_config == dataclasses.replace(cfg, eta=4.0)
+    assert FASNN(2, 3, neuron_config=cfg, s=2.0).neuron.neuron_config.s == 2.0
+    assert RecurrentFASNN(2, 3, neuron_config=cfg).neuron.neuron_config == cfg
+
+
+def test_neuron_config_is_frozen_and_rejects_unknown_constants() -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        NeuronConfig().eta = 2.0
+    with pytest.raises(TypeError, match="unknown neuron constant"):
+        AdaptiveLeaky(3, tau=2.0)
+    with pytest.raises(ValueError, match="min_threshold must be in"):
+        NeuronConfig(threshold=0.5, min_threshold=0.6)
+    with pytest.raises(ValueError, match="must be a finite number"):
+        NeuronConfig(eta=float("nan"))

@@ -10,9 +10,10 @@ from model_batches import (assert_batched_equals_each_alone, assert_every_parame
                            assert_forward_maneuver_is_gt_mode, assert_valid_variant_prediction,
                            with_absent_agents_scrambled)
 
-from hltp.data.synthetic import synthetic_batch
-
+import fasnn
 from hltp.config import from_dict, resolve, to_dict
+from hltp.data.synthetic import synthetic_batch
+from hltp.errors import UserError
 from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig
 
@@ -147,6 +148,19 @@ def test_config_round_trips_and_overrides():
         Student(StudentConfig(neuron="recurrent", readout="spikes"))
     with pytest.raises(ValueError, match="basis"):
         Student(StudentConfig(decoder=DecoderConfig(kind="lstm", basis=4)))
+
+
+def test_neuron_constants_reach_the_fasnn_layer_from_the_config():
+    cfg = resolve(StudentConfig(), overrides=["neuron_config.w_g=0.25", "neuron_config.eta=2"])
+    model = Student(cfg)
+    assert model.snn.neuron.neuron_config == fasnn.NeuronConfig(w_g=0.25, eta=2.0)
+    assert model.snn.neuron.spike_grad.w_g == 0.25
+    assert from_dict(StudentConfig, to_dict(cfg)) == cfg
+    old = to_dict(StudentConfig())
+    del old["neuron_config"]  # a run saved before the field existed gets the paper's constants
+    assert from_dict(StudentConfig, old).neuron_config == fasnn.NeuronConfig()
+    with pytest.raises(UserError, match="neuron_config: surrogate gradient width w_g must be positive"):
+        resolve(StudentConfig(), overrides=["neuron_config.w_g=0"])
 
 
 def test_spike_readout_feeds_spikes_to_its_synapse_and_keeps_the_spectrum():

@@ -43,6 +43,7 @@ from torch import Tensor, nn
 from hltp.data.batch import AGENTS, TrajBatch
 from hltp.models.decoder import DecoderConfig, MultimodalDecoder, last_step
 from hltp.models.output import Prediction
+from hltp.models.predictor_config import PredictorConfig
 from hltp.models.summary import count_parameters
 from hltp.models.visual_pooling import pooled_visual
 
@@ -51,12 +52,10 @@ ENCODING_SLOPE = 0.1  # negative slope of the encoding's leaky ReLU
 
 
 @dataclass
-class StudentConfig:
+class StudentConfig(PredictorConfig):
+    """:class:`~hltp.models.predictor_config.PredictorConfig` plus the spiking encoder."""
+
     hist_steps: int = 8
-    fut_steps: int = 25
-    n_lat: int = 3
-    n_lon: int = 2
-    visual_pooling: bool = True                      # ablation A when False
     neuron: Literal["fasnn", "recurrent"] = "fasnn"  # ablation D: "recurrent"
     readout: Literal["features", "spikes"] = "features"  # what leaves the FA-SNN (see module docstring)
     adaptive_threshold: bool = True                  # SNN / A-SNN / F-SNN / FA-SNN
@@ -65,12 +64,9 @@ class StudentConfig:
     hidden: int = 128            # H, spiking neurons
     recurrent_hidden: int = 96   # GRU size of the recurrent student (ablation D)
     encoding: int = 64           # E
-    multimodal: bool = True      # ablation E when False
-    # Not in the paper, which leaves the mean's parameterisation open: predict corrections
-    # to a constant-velocity extrapolation of the target's last history step. On by default
-    # because with CPU-sized training budgets a decoder that must first learn the drift
-    # loses to constant velocity; False gives displacements from rest.
-    velocity_anchor: bool = True
+    # The FA-SNN neuron's constants (U0, eta, dt, rest, surrogate w_g and s, threshold floor):
+    # the paper's by default; e.g. --set model.neuron_config.w_g=0.25 ablates the surrogate width.
+    neuron_config: fasnn.NeuronConfig = field(default_factory=fasnn.NeuronConfig)
     decoder: DecoderConfig = field(default_factory=lambda: DecoderConfig(hidden=80))
 
 
@@ -86,7 +82,8 @@ class Student(nn.Module):
         if cfg.neuron == "fasnn":
             self.snn = fasnn.FASNN(in_features, cfg.hidden, adaptive_threshold=cfg.adaptive_threshold,
                                    fourier=cfg.fourier, spectrum=cfg.spectrum,
-                                   window=cfg.hist_steps if cfg.fourier else None)
+                                   window=cfg.hist_steps if cfg.fourier else None,
+                                   neuron_config=cfg.neuron_config)
             width = self.snn.feature_size(cfg.hist_steps)
         elif cfg.neuron == "recurrent":
             if cfg.readout == "spikes":
@@ -120,13 +117,25 @@ class Student(nn.Module):
         seq = visual.permute(2, 0, 1, 3).reshape(t, b, a * f)  # (T, B, F)
         if self.cfg.neuron == "recurrent":
             _, last = self.rnn(seq)  # (1, B, H_r)
-            return F.leaky_relu(self.project(last[0]), ENCODING_SLOPE)  # (B, E)
+            return self.head(last[0])
         out = self.snn(seq)
         if self.cfg.readout == "features":
-            return F.leaky_relu(self.project(out.features()), ENCODING_SLOPE)  # (B, E)
-        enc = self.spike_readout(out.spikes)[-1]  # (B, E): the spike train's synapse, integrated
-        if out.spectrum is not None:
-            enc = enc + self.project(out.spectrum_features())  # (B, E)
+            return self.head(out.features())
+        spectrum = None if out.spectrum is None else out.spectrum_features()
+        return self.head(self.spike_readout(out.spikes)[-1], spectrum)  # the spike train's synapse, integrated
+
+    def head(self, readout: Tensor, spectrum: Tensor | None = None) -> Tensor:
+        """The (B, E) encoding from what leaves the spiking layer; the sequence path and the
+        streaming step (:mod:`hltp_export.streaming`) both end here.
+
+        With ``readout = "features"``: ``readout`` is :func:`fasnn.readout_features` (B, H (2 + K))
+        (or the GRU's last state), projected densely. With ``"spikes"``: ``readout`` is the spike
+        readout's voltage (B, E) and ``spectrum`` the spectrum features (B, K H) or None,
+        through their own projection.
+        """
+        if self.cfg.readout == "features":
+            return F.leaky_relu(self.project(readout), ENCODING_SLOPE)  # (B, E)
+        enc = readout if spectrum is None else readout + self.project(spectrum)
         return F.leaky_relu(enc, ENCODING_SLOPE)  # (B, E)
 
     def forward(self, batch: TrajBatch) -> Prediction:

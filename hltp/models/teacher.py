@@ -34,9 +34,10 @@ import torch
 from torch import Tensor, nn
 
 from hltp.data.batch import TrajBatch
-from hltp.models.decoder import DecoderConfig, MultimodalDecoder, last_step
+from hltp.models.decoder import MultimodalDecoder, last_step
 from hltp.models.fusion import FusionConfig, FusionModule
 from hltp.models.output import Prediction
+from hltp.models.predictor_config import PredictorConfig
 from hltp.models.spatial import SpatialConfig, SpatialEncoder
 from hltp.models.summary import count_parameters
 from hltp.models.temporal import QUARTERS, TemporalConfig, TemporalEncoder
@@ -44,24 +45,15 @@ from hltp.models.visual_pooling import pooled_visual
 
 
 @dataclass
-class TeacherConfig:
+class TeacherConfig(PredictorConfig):
+    """:class:`~hltp.models.predictor_config.PredictorConfig` plus the teacher's encoders."""
+
     hist_steps: int | None = None  # None: the whole history given; n: its last n steps
-    fut_steps: int = 25
-    n_lat: int = 3
-    n_lon: int = 2
-    visual_pooling: bool = True   # ablation A when False
     spatial_encoder: bool = True  # ablation B when False
     fusion: bool = True           # ablation C when False
-    multimodal: bool = True       # ablation E when False
-    # Not in the paper, which leaves the mean's parameterisation open: predict corrections
-    # to a constant-velocity extrapolation of the target's last history step. On by default
-    # because with CPU-sized training budgets a decoder that must first learn the drift
-    # loses to constant velocity; False gives displacements from rest.
-    velocity_anchor: bool = True
     temporal: TemporalConfig = field(default_factory=TemporalConfig)
     spatial: SpatialConfig = field(default_factory=SpatialConfig)
     itransformer: FusionConfig = field(default_factory=FusionConfig)
-    decoder: DecoderConfig = field(default_factory=DecoderConfig)
 
 
 class Teacher(nn.Module):
