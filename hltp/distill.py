@@ -173,4 +173,4 @@ class KDMDistiller(Objective):
             lo, hi = self.cfg.log_var_bounds
             total, info = kdm_total(parts, self.log_var.clamp(lo, hi))
             terms.update(info)
-        return LossOutput(total=total, terms=logged(terms))
+        return LossOutput(total=total, terms=logged(terms), prediction=pred)

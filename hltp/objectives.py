@@ -42,6 +42,9 @@ TrajNLL = Literal["gt_mode", "mixture"]
 class LossOutput:
     total: Tensor               # scalar to minimise
     terms: dict[str, Tensor]    # detached scalars for logging
+    # The model's full forward (every mode) when the objective ran it, so that validation
+    # scores it instead of running the model a second time; None after a one-maneuver decode.
+    prediction: Prediction | None = None
 
 
 @dataclass
@@ -110,24 +113,31 @@ class SupervisedObjective(Objective):
     def pretraining(self) -> bool:
         return self.epoch < self.cfg.pretrain_epochs
 
+    @property
+    def decodes_one_maneuver(self) -> bool:
+        """Training decodes only the ground-truth maneuver (``forward_maneuver``: cheaper, the
+        same mode as the full forward's). In eval mode the full forward runs instead, so
+        validation scores that one prediction rather than running the model twice."""
+        return self.training and hasattr(self.model, "forward_maneuver") and self.cfg.traj_nll == "gt_mode"
+
     def predict(self, batch: TrajBatch) -> tuple[Prediction, Tensor]:
         """The prediction and the ground-truth maneuver's trajectory (B, T_f, 5).
 
         A model with ``forward_maneuver(batch, lat, lon)`` (CS-LSTM) decodes only
         that maneuver, unless the mixture NLL needs every mode.
         """
-        forward_maneuver = getattr(self.model, "forward_maneuver", None)
-        if forward_maneuver is not None and self.cfg.traj_nll == "gt_mode":
-            pred = forward_maneuver(batch, batch.lat, batch.lon)
+        if self.decodes_one_maneuver:
+            pred = self.model.forward_maneuver(batch, batch.lat, batch.lon)
             return pred, pred.traj[:, 0]
         pred = self.model(batch)
         return pred, losses.select_mode(pred.traj, gt_mode(pred, batch))
 
     def forward(self, batch: TrajBatch) -> LossOutput:
         pred, chosen = self.predict(batch)
+        full = None if self.decodes_one_maneuver else pred
         if self.pretraining:
             mse = losses.masked_mse(chosen, batch.fut, batch.fut_mask)
-            return LossOutput(total=mse, terms=logged({"mse": mse}))
+            return LossOutput(total=mse, terms=logged({"mse": mse}), prediction=full)
         if self.cfg.traj_nll == "gt_mode":
             nll = losses.bivariate_nll(chosen, batch.fut, batch.fut_mask)
         else:
@@ -136,4 +146,4 @@ class SupervisedObjective(Objective):
         if "st_loss" in pred.aux:
             terms["st"] = pred.aux["st_loss"]
         total = torch.stack(list(terms.values())).sum()
-        return LossOutput(total=total, terms=logged(terms))
+        return LossOutput(total=total, terms=logged(terms), prediction=full)

@@ -208,7 +208,7 @@ class Trainer:
             batch = batch.to(env.device)
             with autocast(env.device, self.tc.precision):
                 out = self.objective(batch)
-                pred = self.model(batch)
+                pred = out.prediction if out.prediction is not None else self.model(batch)
             losses.update({"loss": float(out.total)} | {k: float(v) for k, v in out.terms.items()}, len(batch))
             metrics.update(pred, batch.fut, batch.fut_mask, batch.lat, batch.lon)
         self.objective.train()

@@ -115,6 +115,32 @@ def test_cslstm_schedule_mse_then_nll_with_cross_entropy():
     assert out.total.item() == pytest.approx((nll + ce).item(), rel=1e-6)
 
 
+@pytest.mark.parametrize("kind", ["teacher", "student", "cslstm"])
+def test_eval_objective_hands_over_the_full_prediction_with_the_same_loss(kind):
+    # Training decodes only the ground-truth maneuver; in eval mode the objective runs the full
+    # forward once, with the same loss, and hands that prediction to validation (no second forward).
+    model = build_model(kind, TINY[kind]).eval()
+    cfg = objective_registry.default_objective_config(kind)
+    cfg.loss.pretrain_epochs = 0
+    obj = build_objective(kind, model, cfg)
+    batch = synthetic_batch(5, seed=9)
+    calls = []
+    handle = model.register_forward_hook(lambda m, i, o: calls.append(1))
+    with torch.no_grad():
+        obj.train()
+        model.eval()  # the objective decodes as in training, the model without dropout
+        trained = obj(batch)
+        obj.eval()
+        evaluated = obj(batch)
+        full = model(batch)
+    handle.remove()
+    assert trained.prediction is None  # a one-maneuver decode is no forecast
+    assert len(calls) == 2  # forward_maneuver runs no forward hook; eval's objective and the check do
+    torch.testing.assert_close(evaluated.prediction.traj, full.traj, atol=0, rtol=0)
+    for name in trained.terms:
+        assert evaluated.terms[name].item() == pytest.approx(trained.terms[name].item(), rel=1e-5, abs=1e-6)
+
+
 def test_mixture_nll_option():
     model = build_model("cslstm", TINY["cslstm"])
     cfg = objective_registry.default_objective_config("cslstm")
