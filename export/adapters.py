@@ -28,6 +28,7 @@ import types
 from torch import Tensor, nn
 
 from hltp.data.batch import GRID_LANES, GRID_ROWS
+from hltp.models.cslstm import CSLSTM
 
 
 def _dense_social_encoding(self, nbr_hist: Tensor, nbr_mask: Tensor) -> Tensor:
@@ -42,8 +43,6 @@ def _dense_social_encoding(self, nbr_hist: Tensor, nbr_mask: Tensor) -> Tensor:
 
 def export_view(model: nn.Module) -> nn.Module:
     """``model`` itself, or a parameter-sharing view of it that ``torch.export`` can trace."""
-    from hltp.models.cslstm import CSLSTM
-
     if isinstance(model, CSLSTM):
         view = copy.copy(model)  # shares submodules and parameters
         view.social_encoding = types.MethodType(_dense_social_encoding, view)

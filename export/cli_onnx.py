@@ -7,7 +7,11 @@ import sys
 from pathlib import Path
 
 from hltp.errors import UserError
+from hltp.io import atomic_write_json
 from hltp.threads import add_threads_argument, thread_info
+
+# The exporter (torch, onnx, onnxruntime) is imported inside run(), not here, so that
+# `hltp-export --help` does not import torch.
 
 
 def register(subparsers) -> None:
@@ -72,7 +76,6 @@ def _print_verify(result, source: str, graph: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.io import atomic_write_json
     from hltp_export.metadata import describe
     from hltp_export.onnx import ExportError, batch_inputs, export_onnx, verify_onnx, verify_streaming
     from hltp_export.quantize import compare_graphs, format_comparison, quantize_int8

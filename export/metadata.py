@@ -32,6 +32,7 @@ key                    value
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -39,8 +40,11 @@ from typing import Any
 
 import fasnn
 import hltp
+from hltp.config import to_dict
 from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
 from hltp.io import atomic_open
+from hltp_export.samples import model_hist_steps
+from hltp_export.tracks import INPUT_DOCS as TRACKS_INPUT_DOCS
 
 STEP_S = 0.2
 TRAJ_LAYOUT = ("mu_x", "mu_y", "sigma_x", "sigma_y", "rho")
@@ -161,17 +165,11 @@ def describe(path: str | Path, kind: str, model, *, graph: str, hist_steps: int,
     visual-pooling config it builds H with (``hltp.pooling``), a quantized one how
     (``hltp.quantization``). Returns the metadata.
     """
-    import dataclasses
-
-    from hltp.config import to_dict
-    from hltp_export.samples import model_hist_steps
-
     meta = graph_metadata(kind, to_dict(model.cfg), graph=graph,
                           hist_steps=model_hist_steps(model, hist_steps), fut_steps=fut_steps)
     docs = None
     if graph == "tracks":
-        from hltp_export.tracks import INPUT_DOCS as docs
-
+        docs = TRACKS_INPUT_DOCS
         meta["hltp.pooling"] = json.dumps(dataclasses.asdict(pooling), sort_keys=True)
     if quantization:
         meta["hltp.quantization"] = quantization

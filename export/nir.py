@@ -51,6 +51,7 @@ import numpy as np
 import torch
 
 import fasnn
+from hltp.errors import UserError
 
 RESET_KEY = "reset"
 SUBTRACT = "subtract"
@@ -161,8 +162,6 @@ def export_nir(model: torch.nn.Module, path: str | Path) -> dict[str, Any]:
     only the spiking layer is exported.
     """
     import nir
-
-    from hltp.errors import UserError
 
     layers = fasnn_layers(model)
     if len(layers) != 1:

@@ -38,12 +38,15 @@ True
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 import fasnn
+from hltp.errors import UserError
+from hltp.models.decoder_spiking import SpikingTrajectory
 from hltp_export.nir import _numpy, lif_neuron_config, lif_node
 
 
@@ -78,8 +81,6 @@ def decoder_to_nir(traj) -> Any:
 
 def decoder_from_nir(graph, code_width: int | None = None):
     """A ``SpikingTrajectory`` from a graph made by :func:`decoder_to_nir` (or read back by ``nir.read``)."""
-    from hltp.models.decoder_spiking import SpikingTrajectory
-
     nodes, meta = graph.nodes, dict(graph.metadata or {})
     lif = nodes["neuron"]
     neuron_config = lif_neuron_config(lif)
@@ -107,9 +108,6 @@ def decoder_from_nir(graph, code_width: int | None = None):
 
 def spiking_decoder(model: torch.nn.Module):
     """The ``SpikingTrajectory`` of ``model``'s decoder, or a :class:`~hltp.errors.UserError`."""
-    from hltp.errors import UserError
-    from hltp.models.decoder_spiking import SpikingTrajectory
-
     traj = getattr(getattr(model, "decoder", None), "trajectory", None)
     if not isinstance(traj, SpikingTrajectory):
         raise UserError(f"{type(model).__name__} has no spiking decoder (train it with "
@@ -119,8 +117,6 @@ def spiking_decoder(model: torch.nn.Module):
 
 def export_decoder_nir(model: torch.nn.Module, path, *, check: bool = True, seed: int = 0) -> dict[str, Any]:
     """Write ``model``'s spiking decoder to ``path``; with ``check``, read it back and compare outputs."""
-    from pathlib import Path
-
     import nir
 
     traj = spiking_decoder(model)

@@ -40,8 +40,11 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from fasnn import AdaptiveLeaky
 from hltp.data.batch import TrajBatch
-from hltp_export.samples import model_hist_steps
+from hltp_export.adapters import export_view
+from hltp_export.samples import model_hist_steps, repeat_to
+from hltp_export.streaming import StudentStep, init_state
 
 INPUT_FIELDS = ("hist", "nbr_hist", "nbr_mask", "visual", "visual_weight", "context", "agent_mask")
 HEAD_NAMES = ("traj", "lat_prob", "lon_prob")
@@ -51,8 +54,6 @@ SPIKE_MARGIN = 1e-5
 
 def spiking_neurons(model: nn.Module) -> list[tuple[str, nn.Module]]:
     """(name, module) of every ``fasnn.AdaptiveLeaky`` in ``model``."""
-    from fasnn import AdaptiveLeaky
-
     return [(n, m) for n, m in model.named_modules() if isinstance(m, AdaptiveLeaky)]
 
 
@@ -174,9 +175,6 @@ def export_onnx(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *, 
     ``sample_batch`` fixes every size but the batch, which stays dynamic (it
     is tiled to 2 samples if smaller, so the exporter cannot specialise it).
     """
-    from hltp_export.samples import repeat_to
-    from hltp_export.streaming import StudentStep, init_state
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     model = model.eval()
@@ -195,8 +193,6 @@ def export_onnx(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *, 
         dynamic = (*shapes[:3], tuple(shapes[3:]))  # forward(visual_t, weight_t, agent_mask, *state)
         out_names = module.output_names
     else:
-        from hltp_export.adapters import export_view
-
         with torch.no_grad():
             has_probs = model(batch.index(slice(0, 1))).lat_prob is not None
         module = FlatPredictor(export_view(model), batch.fut_steps, multimodal=has_probs)
@@ -328,8 +324,6 @@ def verify_streaming(student: nn.Module, path: str | Path, batch: TrajBatch, *, 
     and the sequence model from ``hist``: ``batch`` must have them equal, as
     prepared data and :func:`~hltp_export.samples.synthetic_batch` do.
     """
-    from hltp_export.streaming import StudentStep, init_state
-
     report = VerifyReport(checker=False, samples=len(batch), source=source, tolerance=tolerance)
     if not passes_checker(path, report):
         return report

@@ -50,13 +50,16 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from hltp.config import from_dict
 from hltp.data.batch import GRID_CELLS, GRID_ROWS, TrajBatch
+from hltp.data.dataset import open_prepared
 from hltp.data.grid import CELL_LENGTH_M, GRID_RANGE_M
 from hltp.data.scene import HEADING_MIN_STEP_M, KMH, VisualPoolingConfig
 from hltp_export.onnx import (ExportError, ExportReport, FlatPredictor, VerifyReport, _compare_float,
                               _compare_spikes, _graph_summary, _numpy, _onnx_export, _summary,
                               ort_session, passes_checker)
-from hltp_export.samples import model_hist_steps
+from hltp_export.adapters import export_view
+from hltp_export.samples import data_samples, model_hist_steps, repeat_to
 
 STEP_S = 0.2
 INPUT_NAMES = ("target_xy", "neighbour_xy", "neighbour_lane", "neighbour_mask")
@@ -209,9 +212,6 @@ def _multimodal(model: nn.Module, batch: TrajBatch) -> bool:
 def export_tracks(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *,
                   pooling: VisualPoolingConfig, opset: int | None = None) -> ExportReport:
     """Export the tracks graph of ``model`` over its own history length (batch and N dynamic)."""
-    from hltp_export.adapters import export_view
-    from hltp_export.samples import repeat_to
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     model = model.eval()
@@ -309,9 +309,6 @@ def pooling_config(data_dir: str | Path | None) -> VisualPoolingConfig:
     """The visual-pooling config a prepared dataset was built with (the defaults without one)."""
     if data_dir is None:
         return VisualPoolingConfig()
-    from hltp.config import from_dict
-    from hltp.data.dataset import open_prepared
-
     return from_dict(VisualPoolingConfig, open_prepared(data_dir).manifest["config"]["pooling"])
 
 
@@ -321,8 +318,6 @@ def prepared_kinematics(data_dir: str | Path | None, size: int, *, split: str = 
     draws with the same arguments (``None`` without a dataset)."""
     if data_dir is None:
         return None
-    from hltp_export.samples import data_samples
-
     samples, idx = data_samples(data_dir, size, split=split, seed=seed)
     kin = samples.kinematics(idx)
     return Kinematics(*(torch.from_numpy(kin[k]) for k in ("v", "a", "heading")))

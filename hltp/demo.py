@@ -27,12 +27,15 @@ full-size models.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
 
 from hltp import checkpoint as ck
 from hltp.data.prepare import PrepareConfig, prepare
+from hltp.data.simulate_config import SimulationConfig
+from hltp.data.simulate_output import simulate_to_folder
+from hltp.demo_config import DemoConfig
 from hltp.demo_steps import export_student, measure_models, write_report
 from hltp.errors import UserError
 from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
@@ -58,25 +61,7 @@ DEMO_MEASURE = MeasureConfig(energy_samples=64, backends=("eager", "onnxruntime"
                              throughput_repeats=2)
 
 
-@dataclass
-class DemoConfig:
-    minutes: float = 2.0
-    lanes: int = 3
-    seed: int = 0
-    epochs: int = 3
-    batch_size: int = 32
-    lr: float = 3e-3
-    max_train_samples: int = 8000
-    max_val_samples: int = 500
-    max_eval_samples: int = 2000
-    cslstm_epochs: int = 6  # CS-LSTM's first half is MSE pre-training, as its authors' 5 of 8
-    progress: bool = True
-
-
 def _simulate(cfg: DemoConfig, sim_dir: Path, log: Callable[[str], None]) -> None:
-    from hltp.data.simulate import SimulationConfig
-    from hltp.data.simulate_output import simulate_to_folder
-
     if list(sim_dir.glob("trajectories-*.txt")) and list(sim_dir.glob("*.summary.json")):
         log(f"simulation: reusing {sim_dir}")
         return

@@ -17,11 +17,12 @@ hltp.errors.UserError: unknown precision 'fp16'; use fp32 or bf16
 from __future__ import annotations
 
 import contextlib
-from typing import ContextManager
-
-import torch
+from typing import TYPE_CHECKING, ContextManager
 
 from hltp.errors import UserError
+
+if TYPE_CHECKING:
+    import torch
 
 PRECISIONS = ("fp32", "bf16")
 
@@ -36,4 +37,6 @@ def autocast(device: str | torch.device, precision: str) -> ContextManager:
     """The context a forward pass on ``device`` runs in at ``precision``."""
     if check_precision(precision) == "fp32":
         return contextlib.nullcontext()
+    import torch  # here, not at the top: hltp train/eval --help read PRECISIONS without torch
+
     return torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)

@@ -12,7 +12,8 @@ from data_fixtures import (
     write_ngsim_raw,
 )
 
-from hltp.data.readers import ReadOptions, read_inputs
+from hltp.data.read_options import ReadOptions
+from hltp.data.readers import read_inputs
 from hltp.errors import UserError
 
 

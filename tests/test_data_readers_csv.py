@@ -5,7 +5,8 @@ import pandas as pd
 import pytest
 
 from hltp.data.csv import parse_columns
-from hltp.data.readers import ReadOptions, read_inputs
+from hltp.data.read_options import ReadOptions
+from hltp.data.readers import read_inputs
 from hltp.data.schema import FT
 from hltp.errors import UserError
 

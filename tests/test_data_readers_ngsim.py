@@ -4,7 +4,8 @@ import numpy as np
 from data_fixtures import COL, ngsim_scene, write_mat_v5, write_ngsim_csv, write_ngsim_raw
 
 from hltp.data.ngsim import detect
-from hltp.data.readers import ReadOptions, read_inputs
+from hltp.data.read_options import ReadOptions
+from hltp.data.readers import read_inputs
 from hltp.data.schema import FT, NGSIM_PERIOD_S
 
 

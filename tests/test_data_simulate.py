@@ -11,7 +11,8 @@ import pytest
 
 from hltp.cli import main
 from hltp.data.driver_models import idm_acceleration, idm_desired_gap, mobil_decision
-from hltp.data.readers import ReadOptions, read_inputs
+from hltp.data.read_options import ReadOptions
+from hltp.data.readers import read_inputs
 from hltp.data.schema import FT, NGSIM_RAW_COLUMNS
 from hltp.data.simulate import HighwaySimulator, SimulationConfig, lane_centre_m, simulate
 from hltp.data.simulate_output import ngsim_columns, simulate_to_folder

@@ -7,6 +7,8 @@ function), so a lazy import cannot hide a circle.
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -78,7 +80,7 @@ def _cycle() -> list[str] | None:
 # those below. A module belongs to the longest prefix that names it.
 LAYERS = [
     ["hltp.cli", "hltp_export.cli", "hltp_export.cli_onnx", "hltp_export.cli_nir"],
-    ["hltp.experiments", "hltp.demo", "hltp.demo_steps", "hltp.plot_runs", "hltp.predict"],
+    ["hltp.experiments", "hltp.demo", "hltp.demo_config", "hltp.demo_steps", "hltp.plot_runs", "hltp.predict"],
     ["hltp_export", "hltp_energy"],
     ["hltp.runs"],
     ["hltp.train", "hltp.evaluate"],
@@ -137,3 +139,15 @@ def test_energy_counter_imports_nothing_of_the_application():
 def test_the_graph_sees_lazy_imports():
     # hltp.cli.train imports hltp.runs inside run(): the graph must still see it.
     assert "hltp.runs" in GRAPH["hltp.cli.train"]
+
+
+def test_help_imports_neither_torch_nor_pandas():
+    """The commands build their parsers from light modules; the CLI modules import the heavy
+    stack inside their run functions, so ``hltp --help`` starts in a fraction of a second."""
+    code = ("import sys\n"
+            "from hltp.cli import build_parser\n"
+            "from hltp_export.cli import build_parser as export_parser\n"
+            "build_parser(), export_parser()\n"
+            "print(','.join(m for m in ('torch', 'pandas', 'matplotlib', 'onnx') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

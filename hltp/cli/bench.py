@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
+from hltp.io import atomic_write_json
 from hltp.threads import add_threads_argument
+
+# The exporter and timing stack (torch, onnxruntime) is imported inside bench_config() and
+# run(), not here, so that `hltp --help` does not import torch.
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,7 +57,6 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.io import atomic_write_json
     from hltp_export.latency import benchmark, format_bench
     from hltp_export.runs import load_run
     from hltp_export.samples import sample_batch

@@ -6,6 +6,9 @@ import argparse
 
 from hltp.errors import UserError
 
+# The checkpoint module (torch) is imported inside run(), not here, so that `hltp --help`
+# does not import torch.
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(

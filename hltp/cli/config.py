@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.config import to_dict, to_toml
+from hltp.run_config import SECTIONS, resolve_run
+
+# The model and objective registries (torch) are imported inside run(), not here, so that
+# `hltp --help` does not import torch.
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -26,8 +32,6 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.config import to_dict, to_toml
-    from hltp.run_config import SECTIONS, resolve_run
     from hltp.runs import DEFAULT_REGISTRY
 
     configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides)

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import argparse
 import time
+
+from hltp.demo_config import DemoConfig
 from hltp.threads import add_threads_argument
+
+# The pipeline (torch) is imported inside run(), not here, so that `hltp --help` does not
+# import torch; the defaults shown come from the light hltp.demo_config.
 
 
 def register(subparsers) -> None:
-    from hltp.demo import DemoConfig
-
     d = DemoConfig()
     p = subparsers.add_parser(
         "demo",
@@ -38,7 +41,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.demo import DemoConfig, run_demo
+    from hltp.demo import run_demo
     from hltp.evaluate import format_table
 
     start = time.perf_counter()

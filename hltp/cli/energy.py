@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.cli.bench import add_bench_arguments, bench_config
 from hltp.errors import UserError
+from hltp.io import atomic_write_json
 from hltp.threads import thread_info
+from hltp_energy.presets import PRESETS, get_preset
+
+# The counting, exporter and timing stack (torch) is imported inside run(), not here, so
+# that `hltp --help` does not import torch.
 
 
 def register(subparsers) -> None:
-    from hltp.cli.bench import add_bench_arguments
-    from hltp_energy.presets import PRESETS
-
     p = subparsers.add_parser(
         "energy",
         help="count operations and estimate energy per sample of a trained run",
@@ -42,10 +45,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.cli.bench import bench_config
-    from hltp.io import atomic_write_json
     from hltp_export.latency import benchmark, format_bench
-    from hltp_energy.presets import get_preset
     from hltp_energy.report import EnergyConfig, estimate_energy, layer_table, markdown_table, summary_lines
     from hltp_export.runs import load_run
     from hltp_export.samples import data_batch

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
-
-from hltp.threads import add_threads_argument
 import time
+
+from hltp.errors import UserError
+from hltp.experiments import EXPERIMENTS
+from hltp.experiments.budget import BUDGETS, get_budget
+from hltp.threads import add_threads_argument
+
+# The experiment runner (torch) is imported inside run(), not here, so that `hltp --help`
+# does not import torch.
 
 
 def register(subparsers) -> None:
-    from hltp.experiments import EXPERIMENTS
-    from hltp.experiments.budget import BUDGETS
-
     p = subparsers.add_parser(
         "experiment",
         help="run one of the paper's experiments (tables, seed spread, plots) or all of them",
@@ -43,8 +46,6 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.errors import UserError
-    from hltp.experiments.budget import get_budget
     from hltp.experiments.runner import Runner
     from hltp.experiments.suite import run_experiment
 

@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
+from hltp.run_config import resolve_section
+
+# The model registry (torch) is imported inside run(), not here, so that `hltp --help`
+# does not import torch.
 
 
 def register(subparsers) -> None:
@@ -29,7 +33,6 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from hltp.models import registry
     from hltp.models.summary import parameter_counts, parameter_table
-    from hltp.run_config import resolve_section
 
     kinds = registry.MODEL_KINDS if args.kind == "all" else (args.kind,)
     if args.config and len(kinds) > 1:

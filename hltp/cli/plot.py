@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.errors import UserError
 from hltp.threads import add_threads_argument
+
+# The plotting stack (torch, matplotlib) is imported inside run(), not here, so that
+# `hltp --help` does not import torch.
 
 
 def register(subparsers) -> None:
@@ -35,7 +39,6 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.errors import UserError
     from hltp.plot_runs import PlotConfig, plot_runs
 
     if args.samples < 1 or args.eval_samples < 0:

@@ -7,8 +7,16 @@ import dataclasses
 import sys
 import typing
 
+from hltp.config import read_toml, resolve
+from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
+from hltp.data.read_options import ReadOptions
+from hltp.data.splits import parse_splits
 from hltp.errors import UserError
 from hltp.threads import add_threads_argument
+
+# The preparation pipeline (torch; pandas for the readers) is imported inside build_config()
+# and run(), not here, so that `hltp --help` does not import torch; the reading flags come
+# from the light hltp.data.read_options.
 
 # ReadOptions fields that become flags of their own name (progress has --progress).
 _READ_FLAG_SKIP = {"progress"}
@@ -16,9 +24,7 @@ _READ_FLAG_SKIP = {"progress"}
 
 def _read_option_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``ReadOptions`` field, so every reader option is reachable."""
-    from hltp.data.readers import ReadOptions
-
-    group = parser.add_argument_group("reading the inputs (hltp.data.readers.ReadOptions)")
+    group = parser.add_argument_group("reading the inputs (hltp.data.read_options.ReadOptions)")
     hints = typing.get_type_hints(ReadOptions)
     for f in dataclasses.fields(ReadOptions):
         if f.name in _READ_FLAG_SKIP:
@@ -86,9 +92,7 @@ def register(subparsers) -> None:
 def build_config(args: argparse.Namespace):
     """The :class:`PrepareConfig` of ``args``: defaults < --config TOML < --set < explicit flags
     (:func:`hltp.config.resolve`)."""
-    from hltp.config import read_toml, resolve
     from hltp.data.prepare import PrepareConfig
-    from hltp.data.splits import parse_splits
 
     flags: dict[str, dict] = {"read": {}, "samples": {}, "maneuvers": {}, "splits": {}, "pooling": {}}
     for name, value in vars(args).items():
@@ -116,8 +120,6 @@ def build_config(args: argparse.Namespace):
 
 
 def _print_summary(manifest: dict, hit: bool) -> None:
-    from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
-
     report = manifest.get("read_report") or {}
     if not hit:
         rows_read = sum(report.get("rows_read", {}).values())

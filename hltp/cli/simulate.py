@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import argparse
 import time
+
+from hltp.config import read_toml, resolve
+from hltp.data.simulate_config import SimulationConfig
 from hltp.threads import add_threads_argument
+
+# The simulator and its writer (torch, through hltp.data.schema) are imported inside run(),
+# not here, so that `hltp --help` does not import torch.
 
 
 def register(subparsers) -> None:
-    from hltp.data.simulate_config import SimulationConfig
-
     d = SimulationConfig()
     p = subparsers.add_parser(
         "simulate",
@@ -41,8 +45,6 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.config import read_toml, resolve
-    from hltp.data.simulate import SimulationConfig
     from hltp.data.simulate_output import simulate_to_folder
 
     cfg = resolve(SimulationConfig(), table=read_toml(args.config) if args.config else None, overrides=args.set,

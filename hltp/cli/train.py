@@ -8,6 +8,9 @@ import os
 from hltp.precision import PRECISIONS
 from hltp.threads import add_threads_argument
 
+# The training stack (torch) is imported inside run(), not here, so that `hltp --help` does
+# not import torch.
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(

@@ -48,6 +48,7 @@ from hltp.data.schema import (
 from hltp.data.tables import check_numeric, read_text_table
 from hltp.data.validate import finish_tracks
 from hltp.errors import UserError
+from hltp.progress import progress
 
 TRACKS_USED = ("frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity",
                "xAcceleration", "laneId")
@@ -218,7 +219,5 @@ def read_highd(files: list[Path], report: ReadReport, options) -> Tracks:
     """Read every highD recording named by ``files`` (any of its three files)."""
     prefixes = recording_prefixes(files)
     if options.progress:
-        from hltp.progress import progress
-
         prefixes = progress(prefixes, desc="read highd", unit="recording")
     return Tracks.concat([_read_one(p, report, options) for p in prefixes])

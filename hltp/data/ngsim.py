@@ -40,6 +40,7 @@ from hltp.data.schema import (
     ReadReport,
     Tracks,
 )
+from hltp.data.mat import load_variables
 from hltp.data.tables import check_numeric, read_text_table
 from hltp.data.validate import finish_tracks
 from hltp.errors import UserError
@@ -144,8 +145,6 @@ def _read_csv(path: Path, report: ReadReport, options) -> Tracks:
 
 
 def _read_mat(path: Path, report: ReadReport, options) -> Tracks:
-    from hltp.data.mat import load_variables
-
     variables = load_variables(path)
     if MAT_VARIABLE not in variables:
         hint = "; a published traj/tracks set is --format mat" if "traj" in variables else ""

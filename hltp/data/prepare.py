@@ -34,7 +34,8 @@ from hltp.data.cache import (CACHE_FORMAT, MANIFEST, atomic_directory, cache_key
                              check_destination, describe_inputs, read_manifest)
 from hltp.data.grid import EMPTY, LaneIndex, row_dtype
 from hltp.data.maneuvers import LAT_NAMES, LON_NAMES, ManeuverConfig, lateral_labels, longitudinal_labels
-from hltp.data.readers import FORMATS, ReadOptions, expand_inputs, read_inputs
+from hltp.data.read_options import ReadOptions
+from hltp.data.readers import FORMATS, expand_inputs, read_inputs
 from hltp.data.samples import (SampleConfig, future_available, has_full_history, lookup_rows,
                                sample_rows, segment_bounds)
 from hltp.data.scene import VisualPoolingConfig, fill_acceleration, headings

@@ -35,6 +35,7 @@ from hltp.data.scene import KMH, VisualPoolingConfig
 from hltp.data.schema import FRAME_PERIOD_S, FT, NGSIM_RAW_COLUMNS
 from hltp.data.simulate import SimulationConfig, SimulationResult, simulate, total_steps
 from hltp.io import atomic_open, atomic_write_json
+from hltp.progress import progress as progress_bar
 
 GLOBAL_ORIGIN_FT = (6_451_000.0, 1_873_000.0)  # Global_X, Global_Y of Local (0, 0)
 STANDING_TIME_HEADWAY = 9999.99
@@ -171,8 +172,6 @@ def simulate_to_folder(cfg: SimulationConfig, out_dir: str | Path,
     make_folder(Path(out_dir))
     if not progress:
         return write_simulation(simulate(cfg), out_dir)
-    from hltp.progress import progress as progress_bar
-
     with progress_bar(total=total_steps(cfg), desc="simulate", unit="step") as bar:
         result = simulate(cfg, bar.update)
     with progress_bar(total=len(result.vid), desc="write", unit="row", unit_scale=True) as bar:

@@ -16,6 +16,7 @@ from hltp.experiments.report import (
     RMSE_COLUMNS, ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus)
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
+from hltp.plots import plot_rmse_horizons
 
 TITLE = "Ablation A-F (the paper's Tables (1) and (2)): RMSE (m) per horizon"
 COMPONENT = {"A": "visual pooling", "B": "spatial encoder", "C": "fusion module", "D": "FA-SNN",
@@ -31,8 +32,6 @@ FULL = {"G teacher": specs.TEACHER, "G student": specs.STUDENT}
 
 
 def run(runner: Runner) -> ExperimentResult:
-    from hltp.plots import plot_rmse_horizons
-
     scores = {k: runner.rmse_by_seed(COLUMNS[k][0]) for k in ORDER}
     scores.update({k: runner.rmse_by_seed(spec) for k, spec in FULL.items()})
     full_of = {k: "G teacher" if COLUMNS[k][1] is specs.TEACHER else "G student" for k in ORDER}

@@ -14,6 +14,7 @@ from hltp.experiments.report import (
     RMSE_COLUMNS, ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus)
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
+from hltp.plots import plot_rmse_horizons
 
 TITLE = "Comparison (the paper's Table 1): RMSE (m) at 1-5 s"
 # label, how it is scored, name in the paper
@@ -44,8 +45,6 @@ def scores(runner: Runner, how: str) -> list[list[float]]:
 
 
 def run(runner: Runner) -> ExperimentResult:
-    from hltp.plots import plot_rmse_horizons
-
     per_row = {label: scores(runner, how) for label, how, _ in ROWS}
     reference = per_row[ROWS[3][0]]
     head = ["Model", *(f"{h} s" for h in range(1, 6)), "AVG", "Δ AVG vs HLTP++",

@@ -16,6 +16,7 @@ from hltp.experiments.measure import latency_ms, measure_run
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner, RunSpec
 from hltp.experiments.stats import cell
+from hltp.plots import plot_cost_accuracy
 
 TITLE = "Complexity (the paper's complexity table) plus energy and latency"
 ROWS = (("CS-LSTM", specs.CSLSTM, "CS-LSTM"),
@@ -50,8 +51,6 @@ COST_HEAD = ["Param. (K)", "MACs/sample", "SOPs/sample", f"Energy {PRESET} (nJ)"
 
 
 def run(runner: Runner) -> ExperimentResult:
-    from hltp.plots import plot_cost_accuracy
-
     scores = {label: runner.rmse_by_seed(spec) for label, spec, _ in ROWS}
     reference = scores[ROWS[-1][0]]
     head = ["Model", *COST_HEAD, "AVG RMSE (m)", "Δ AVG vs HLTP++", "paper Param. (K)",

@@ -19,6 +19,7 @@ from hltp.experiments.report import ExperimentResult, Table, delta_cell, seed_co
 from hltp.experiments.runner import Runner, RunSpec
 from hltp.experiments.stats import cell
 from hltp.models.registry import default_config
+from hltp.plots import plot_rmse_horizons
 from hltp.run_config import resolve_section
 
 TITLE = "Efficiency: the student's decoder and readout variants"
@@ -50,8 +51,6 @@ def unavailable(overrides: Overrides) -> str | None:
 
 
 def run(runner: Runner) -> ExperimentResult:
-    from hltp.plots import plot_rmse_horizons
-
     head = ["Variant", "--set", *COST_HEAD, *(f"{h} s" for h in range(1, 6)), "AVG", "Δ AVG vs student"]
     table, rows, notes, scores = [], [], [], {}
     reference = runner.rmse_by_seed(specs.STUDENT)

@@ -12,13 +12,12 @@ from hltp.experiments import paper, specs
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
+from hltp.plots import plot_rmse_horizons
 
 TITLE = "FA-SNN ablation (the paper's Table 'fa-snn')"
 
 
 def run(runner: Runner) -> ExperimentResult:
-    from hltp.plots import plot_rmse_horizons
-
     scores = {name: runner.rmse_by_seed(spec) for name, (_, _, spec) in specs.FASNN_VARIANTS.items()}
     reference = scores["FA-SNN"]
     head = ["Models", "AST", "FT", "RMSE (5s)", "AVG", "Δ AVG vs FA-SNN", "paper, NGSIM RMSE (5s)", "paper, NGSIM AVG"]

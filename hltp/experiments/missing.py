@@ -15,6 +15,7 @@ from hltp.experiments import paper, specs
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
+from hltp.plots import plot_missing_curve
 
 TITLE = "Missing data (the paper's Table 'missing-data'): RMSE (m) with t_m s of history interpolated"
 T_MS = (0.0, *MISSING_SECONDS)
@@ -29,8 +30,6 @@ def scores(runner: Runner, spec, t_m: float) -> list[list[float]]:
 
 
 def run(runner: Runner) -> ExperimentResult:
-    from hltp.plots import plot_missing_curve
-
     grid = {name: {t: scores(runner, spec, t) for t in T_MS} for name, spec in [*MODELS.items(), ("CV", None)]}
     student = grid["student, HLTP++ (KDM)"]
     head = ["Time (s)", *(f"t_m={t:g}" for t in T_MS)]
