@@ -4,8 +4,9 @@ For runs ``RUN...`` and a dataset ``--data``, written under ``--out`` as PNG + S
 
 - ``modes.png``: a few test samples over the road: history, ground truth, neighbours,
   every mode of every run drawn by its predicted probability;
-- ``heatmap_<name>.png``: each run's Gaussian-mixture density over the road (the paper's
-  qualitative figure);
+- ``heatmap_<run>.png``: each run's Gaussian-mixture density over the road (the paper's
+  qualitative figure), named by the run's folder (by ``kind_folder`` where two runs share
+  a folder name, e.g. ``heatmap_teacher_seed0``);
 - ``rmse_horizon.png``: RMSE against horizon of every run and constant velocity on the same
   seeded subset of the test split;
 - ``training_curves.png`` and ``kdm_curves.png``: per-epoch losses, validation RMSE and KDM's
@@ -18,6 +19,7 @@ Half of the drawn samples change lanes (when the split has any), so the modes di
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,8 +100,10 @@ def plot_runs(runs: list[str | Path] | dict[str, Path], data: str | Path, out: s
     local = list(range(len(idx)))
     written = [plot_modes(preds, batch, out / "modes.png", samples=local,
                           title=f"Predicted modes (opacity and width: probability) on {label}\n{sizes}")]
+    folders = [Path(run).name for run in names.values()]
     for name, pred in preds.items():
-        slug = name.replace(" ", "_").replace("(", "").replace(")", "")
+        folder = Path(names[name]).name  # heatmap_<run folder>.png, unless two runs share a folder name
+        slug = folder if folders.count(folder) == 1 else re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")
         written.append(plot_heatmaps(pred, batch, out / f"heatmap_{slug}.png", samples=local,
                                      title=f"{name} ({count_parameters(models[name]) / 1e3:.1f}K params): "
                                            f"mixture density, log scale, on {label}"))

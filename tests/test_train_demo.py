@@ -33,7 +33,8 @@ def test_demo_writes_the_whole_product_and_reruns_from_cache(tmp_path, capsys):
         bench = json.loads((out / f"bench_{m}.json").read_text())
         assert energy["params"] == reports[m]["params"] and energy["macs_per_sample"] > 0
         assert {"eager", "onnxruntime"} <= set(bench["latency_ms"])
-    for png in ("modes.png", "rmse_horizon.png", "training_curves.png", "kdm_curves.png", "heatmap_student.png"):
+    for png in ("modes.png", "rmse_horizon.png", "training_curves.png", "kdm_curves.png", "heatmap_student.png",
+                "heatmap_student_efficient.png"):
         assert (out / png).read_bytes()[:8] == PNG and (out / png).with_suffix(".svg").exists()
     report = (out / "REPORT.md").read_text()
     for m in (*MODELS, "cv"):
