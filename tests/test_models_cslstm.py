@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from hltp.data.batch import TrajBatch
-from hltp.models.cslstm import CSLSTM, CSLSTMConfig
 from hltp.data.synthetic import synthetic_batch
+from hltp.models.cslstm import CSLSTM, CSLSTMConfig
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 
@@ -135,3 +135,21 @@ def test_grid_cell_lands_at_its_row_and_lane_in_the_social_tensor(cell, row, lan
     occupied = seen["grid"].abs().sum(dim=1) > 0                     # (B, 13, 3)
     assert occupied.shape == (2, 13, 3)
     assert occupied.nonzero().tolist() == [[1, row, lane]]
+
+
+@pytest.mark.parametrize("multimodal", [True, False])
+def test_velocity_anchor_adds_the_constant_velocity_line_to_every_mode(multimodal):
+    torch.manual_seed(3)
+    plain = CSLSTM(CSLSTMConfig(multimodal=multimodal)).eval()
+    anchored = CSLSTM(CSLSTMConfig(multimodal=multimodal, velocity_anchor=True)).eval()
+    anchored.load_state_dict(plain.state_dict())  # the same weights: only the anchor differs
+    batch = synthetic_batch(4, seed=2)
+    with torch.no_grad():
+        a, b = plain(batch), anchored(batch)
+        one = anchored.forward_maneuver(batch, batch.lat, batch.lon)
+    step = batch.hist[:, -1] - batch.hist[:, -2]  # (B, 2) the last history step
+    line = torch.arange(1.0, 26.0)[None, None, :, None] * step[:, None, None, :]  # (B, 1, T_f, 2)
+    torch.testing.assert_close(b.traj[..., :2], a.traj[..., :2] + line, atol=1e-4, rtol=1e-6)
+    torch.testing.assert_close(b.traj[..., 2:], a.traj[..., 2:], atol=0, rtol=0)
+    mode = batch.lon * 3 + batch.lat if multimodal else torch.zeros_like(batch.lat)
+    torch.testing.assert_close(one.traj[:, 0], b.traj[torch.arange(4), mode], atol=1e-5, rtol=1e-6)

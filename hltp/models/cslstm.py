@@ -37,7 +37,7 @@ import torch
 from torch import Tensor, nn
 
 from hltp.data.batch import GRID_CELLS, GRID_LANES, GRID_ROWS, TrajBatch
-from hltp.models.decoder import maneuver_codes
+from hltp.models.decoder import last_step, maneuver_codes
 from hltp.models.output import Prediction
 
 
@@ -55,6 +55,10 @@ class CSLSTMConfig:
     n_lon: int = 2
     multimodal: bool = True  # False: one unimodal decoder, no maneuver heads (ablation E)
     leaky_slope: float = 0.1
+    # Not in CS-LSTM's paper (off: the published model): add the constant-velocity line of the
+    # target's last history step to the predicted means, as the teacher and the student do, so
+    # that a short training budget learns corrections instead of the drift (the demo's CS-LSTM).
+    velocity_anchor: bool = False
 
 
 def gaussian_activation(raw: Tensor) -> Tensor:
@@ -105,11 +109,20 @@ class CSLSTM(nn.Module):
         soc = self.act(self.conv_3x1(self.act(self.soc_conv(grid))))      # (B, C, 9, 1)
         return self.soc_maxpool(soc).flatten(1)                            # (B, C * 5)
 
-    def decode(self, enc: Tensor) -> Tensor:
-        """(N, D) -> (N, T_f, 5): the decoder LSTM fed ``enc`` at every future step."""
+    def decode(self, enc: Tensor, drift: Tensor | None = None) -> Tensor:
+        """(N, D) -> (N, T_f, 5): the decoder LSTM fed ``enc`` at every future step; with
+        ``drift`` (N, 2), ``k * drift`` is added to step k's mean (``velocity_anchor``)."""
         steps = enc[:, None, :].expand(-1, self.cfg.fut_steps, -1)  # (N, T_f, D)
         h, _ = self.dec_lstm(steps)                               # (N, T_f, decoder_size)
-        return gaussian_activation(self.op(h))
+        out = gaussian_activation(self.op(h))
+        if drift is None:
+            return out
+        k = torch.arange(1, self.cfg.fut_steps + 1, dtype=out.dtype, device=out.device)  # (T_f,)
+        return torch.cat([out[..., :2] + k[:, None] * drift[:, None, :], out[..., 2:]], dim=-1)
+
+    def drift(self, batch: TrajBatch) -> Tensor | None:
+        """(B, 2) the last history step's displacement with ``velocity_anchor``, else None."""
+        return last_step(batch.hist) if self.cfg.velocity_anchor else None
 
     def encode(self, batch: TrajBatch) -> Tensor:
         """(B, soc_embedding_size + dyn_embedding_size): social and own-history encoding."""
@@ -122,8 +135,9 @@ class CSLSTM(nn.Module):
     def forward(self, batch: TrajBatch) -> Prediction:
         enc = self.encode(batch)
         b = enc.shape[0]
+        drift = self.drift(batch)  # (B, 2) or None
         if not self.cfg.multimodal:
-            return Prediction(traj=self.decode(enc)[:, None], lat_prob=None, lon_prob=None)
+            return Prediction(traj=self.decode(enc, drift)[:, None], lat_prob=None, lon_prob=None)
         lat_prob = torch.softmax(self.op_lat(enc), dim=1)                  # (B, n_lat)
         lon_prob = torch.softmax(self.op_lon(enc), dim=1)                  # (B, n_lon)
         codes = maneuver_codes(self.cfg.n_lat, self.cfg.n_lon).to(enc)   # (M, K)
@@ -131,7 +145,8 @@ class CSLSTM(nn.Module):
         enc_m = torch.cat(
             [enc[:, None, :].expand(-1, m, -1), codes[None].expand(b, -1, -1)], dim=2
         )                                                                  # (B, M, D)
-        traj = self.decode(enc_m.reshape(b * m, -1)).view(b, m, self.cfg.fut_steps, 5)
+        drift_m = None if drift is None else drift.repeat_interleave(m, dim=0)  # (B M, 2)
+        traj = self.decode(enc_m.reshape(b * m, -1), drift_m).view(b, m, self.cfg.fut_steps, 5)
         return Prediction(traj=traj, lat_prob=lat_prob, lon_prob=lon_prob)
 
     def forward_maneuver(self, batch: TrajBatch, lat: Tensor, lon: Tensor) -> Prediction:
@@ -147,7 +162,7 @@ class CSLSTM(nn.Module):
         enc = self.encode(batch)
         codes = maneuver_codes(self.cfg.n_lat, self.cfg.n_lon).to(enc)   # (M, K)
         chosen = codes[lon * self.cfg.n_lat + lat]                         # (B, K)
-        traj = self.decode(torch.cat([enc, chosen], dim=1))[:, None]       # (B, 1, T_f, 5)
+        traj = self.decode(torch.cat([enc, chosen], dim=1), self.drift(batch))[:, None]  # (B, 1, T_f, 5)
         return Prediction(
             traj=traj,
             lat_prob=torch.softmax(self.op_lat(enc), dim=1),
