@@ -53,7 +53,11 @@ DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
                 "itransformer.heads": 2, "itransformer.ff": 32, "itransformer.layers": 1,
                 "decoder.hidden": 32},
     "student": {"hidden": 32, "encoding": 16, "decoder.hidden": 32},
-    "cslstm": {},  # the published size (195 K): it trains fast enough
+    # 40 K instead of the published 195 K, and the teacher's and student's constant-velocity
+    # anchor (not in CS-LSTM's paper): at the published size and without it, the demo's budget
+    # left CS-LSTM behind constant velocity (9.3 vs 7.9 m on the demo's test samples).
+    "cslstm": {"input_embedding_size": 16, "encoder_size": 32, "decoder_size": 64, "dyn_embedding_size": 16,
+               "soc_conv_depth": 32, "conv_3x1_depth": 8, "velocity_anchor": True},
 }
 # The efficient student (issue 10's decoder and readout switches): trained when this version has them.
 EFFICIENT_STUDENT = {"decoder.kind": "spiking", "readout": "spikes"}
@@ -77,15 +81,16 @@ def _model_overrides(values: dict[str, Any]) -> dict[str, Any]:
 def _train(name: str, kind: str, cfg: DemoConfig, data: Path, run: Path, teacher: Path | None,
            extra: dict[str, Any], log: Callable[[str], None]) -> None:
     epochs = cfg.cslstm_epochs if kind == "cslstm" else cfg.epochs
+    samples = cfg.max_train_samples * (cfg.cslstm_sample_factor if kind == "cslstm" else 1)  # 0: all
     overrides = {**_model_overrides({**DEMO_MODEL_OVERRIDES[kind], **extra}),
-                 "train.max_train_samples": cfg.max_train_samples, "train.max_val_samples": cfg.max_val_samples,
+                 "train.max_train_samples": samples, "train.max_val_samples": cfg.max_val_samples,
                  "train.progress": cfg.progress, "train.lr": cfg.lr}
     if kind == "cslstm":
-        overrides["objective.loss.pretrain_epochs"] = epochs // 2
+        overrides["objective.loss.pretrain_epochs"] = cfg.cslstm_pretrain_epochs
     status = "training"
     if (run / ck.CHECKPOINT_NAME).exists():
         status = "done, reusing" if ck.load_checkpoint(run).get("finished") else "resuming"
-    log(f"{name}: {status} {run} ({epochs} epochs on {cfg.max_train_samples or 'all'} training samples)")
+    log(f"{name}: {status} {run} ({epochs} epochs on {samples or 'all'} training samples)")
     if status != "done, reusing":
         train(TrainRequest(kind=kind, data=str(data), out=str(run), teacher=str(teacher) if teacher else None,
                            overrides=overrides, epochs=epochs, batch_size=cfg.batch_size, seed=cfg.seed,
@@ -161,9 +166,11 @@ def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = 
              *(f for p in plots for f in (p, p.with_suffix(".svg"))),
              *(run / n for run in runs.values() for n in (ck.CONFIG_NAME, ck.METRICS_NAME, ck.CHECKPOINT_NAME)),
              data / "manifest.json"]
+    cslstm_samples = cfg.max_train_samples * cfg.cslstm_sample_factor or "all"
     note = (f"Small demo models trained on {cfg.max_train_samples or 'all'} simulated training samples per epoch "
-            f"for {cfg.epochs} epochs (CS-LSTM, at its published size, {cfg.cslstm_epochs}); this shows the "
-            "whole path working, not the paper's accuracy. " + (
+            f"for {cfg.epochs} epochs (CS-LSTM, smaller than published and with the same constant-velocity "
+            f"anchor as the teacher and student: {cslstm_samples} samples for {cfg.cslstm_epochs} epochs); this "
+            "shows the whole path working, not the paper's accuracy. " + (
                 "" if why is None else f"The efficient student is not in this version ({why})."))
     report = write_report(out, evals, measured, files, note)
     log(f"report: {report}")

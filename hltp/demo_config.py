@@ -20,5 +20,10 @@ class DemoConfig:
     max_train_samples: int = 8000
     max_val_samples: int = 500
     max_eval_samples: int = 2000
-    cslstm_epochs: int = 6  # CS-LSTM's first half is MSE pre-training, as its authors' 5 of 8
+    # CS-LSTM (small, anchored: hltp.demo.DEMO_MODEL_OVERRIDES) trains about 5 times faster per
+    # sample, so it sees cslstm_sample_factor times max_train_samples per epoch; its anchor makes
+    # most of the MSE pre-training unnecessary (1 epoch of 6).
+    cslstm_epochs: int = 6
+    cslstm_pretrain_epochs: int = 1
+    cslstm_sample_factor: int = 2
     progress: bool = True
