@@ -44,11 +44,13 @@ EXCERPT = REPO.parent / "shared" / "data" / "ngsim-us101-excerpt" / "vehicles"
 COLUMNS = "id=Vehicle_ID,time=Global_Time,x=local_x(m),y=local_y(m)"
 LANE_WIDTH_M = 3.66  # 12 ft
 
+PAPER_STUDENT = {"model.decoder.kind": "lstm", "model.readout": "features"}  # the paper's, not the default
 ROWS = [  # (name, run folder, kind, extra overrides, teacher's run folder)
     ("teacher", "teacher", "teacher", {}, None),
-    ("student (KDM)", "student", "student", {}, "teacher"),
-    ("student w/o KDM (F, alone)", "student_alone", "student", {}, None),
-    ("student, fixed KDM weights", "student_fixed", "student", {"objective.kdm.learned": False}, "teacher"),
+    ("student (KDM)", "student", "student", PAPER_STUDENT, "teacher"),
+    ("student w/o KDM (F, alone)", "student_alone", "student", PAPER_STUDENT, None),
+    ("student, fixed KDM weights", "student_fixed", "student", {**PAPER_STUDENT, "objective.kdm.learned": False},
+     "teacher"),
     ("CS-LSTM", "cslstm", "cslstm", {}, None),
 ]
 

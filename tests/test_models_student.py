@@ -177,7 +177,7 @@ def test_spike_readout_feeds_spikes_to_its_synapse_and_keeps_the_spectrum():
 
 
 def test_one_shot_and_spiking_decoders_cost_a_fraction_of_the_lstm():
-    lstm = Student().num_parameters()
+    lstm = student(decoder=DecoderConfig(hidden=80, kind="lstm")).num_parameters()
     for kind in ("oneshot", "spiking"):
         assert student(decoder=DecoderConfig(hidden=80, kind=kind)).num_parameters() < lstm
 

@@ -24,21 +24,23 @@ from hltp.run_config import resolve_section
 
 TITLE = "Efficiency: the student's decoder and readout variants"
 # label -> the --set items of the variant (the first row is the student itself)
+# Every variant pins both switches, so the table means the same whatever the defaults are.
 VARIANTS: dict[str, tuple[str, ...]] = {
-    "student (LSTM decoder, feature readout)": (),
-    "one-shot decoder": ("model.decoder.kind=oneshot",),
-    "spiking decoder": ("model.decoder.kind=spiking",),
-    "spike readout": ("model.readout=spikes",),
+    "student (LSTM decoder, feature readout)": specs.PAPER_STUDENT,
+    "one-shot decoder": ("model.decoder.kind=oneshot", "model.readout=features"),
+    "spiking decoder": ("model.decoder.kind=spiking", "model.readout=features"),
+    "spike readout": ("model.decoder.kind=lstm", "model.readout=spikes"),
     "spiking decoder, spike readout": ("model.decoder.kind=spiking", "model.readout=spikes"),
 }
+# Run folders under OUT/runs/ (the names of the runs made before every variant pinned both).
+RUN_NAMES = {"one-shot decoder": "student_oneshot", "spiking decoder": "student_spiking",
+             "spike readout": "student_spikes", "spiking decoder, spike readout": "student_spiking_spikes"}
 
 
 def variant_spec(label: str) -> RunSpec:
-    overrides = VARIANTS[label]
-    if not overrides:
+    if VARIANTS[label] == specs.PAPER_STUDENT:
         return specs.STUDENT
-    name = "student_" + "_".join(o.split("=")[1] for o in overrides)
-    return RunSpec(name, "student", overrides, teacher=specs.TEACHER)
+    return RunSpec(RUN_NAMES[label], "student", VARIANTS[label], teacher=specs.TEACHER)
 
 
 def unavailable(overrides: Overrides) -> str | None:

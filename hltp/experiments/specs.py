@@ -11,10 +11,16 @@ from __future__ import annotations
 
 from hltp.experiments.runner import RunSpec
 
+# The paper's student: its LSTM decoder reading the FA-SNN's features. The package's default
+# student is the efficient one (hltp.models.student.StudentConfig); the paper's tables pin the
+# paper's, so they mean the same whatever the defaults are.
+PAPER_STUDENT = ("model.decoder.kind=lstm", "model.readout=features")
+
 TEACHER = RunSpec("teacher", "teacher")
-STUDENT = RunSpec("student", "student", teacher=TEACHER)               # HLTP++: KDM against the teacher
-STUDENT_ALONE = RunSpec("student_alone", "student", alone=True)        # ablation F, HLTP++(SM)
-STUDENT_FIXED = RunSpec("student_fixed", "student", ("objective.kdm.learned=false",), teacher=TEACHER)
+STUDENT = RunSpec("student", "student", PAPER_STUDENT, teacher=TEACHER)  # HLTP++: KDM against the teacher
+STUDENT_ALONE = RunSpec("student_alone", "student", PAPER_STUDENT, alone=True)  # ablation F, HLTP++(SM)
+STUDENT_FIXED = RunSpec("student_fixed", "student", (*PAPER_STUDENT, "objective.kdm.learned=false"),
+                        teacher=TEACHER)
 CSLSTM = RunSpec("cslstm", "cslstm")
 
 TEACHER_ABLATIONS = {  # letter -> the teacher without that component
@@ -24,15 +30,18 @@ TEACHER_ABLATIONS = {  # letter -> the teacher without that component
     "E": RunSpec("teacher_unimodal", "teacher", ("model.multimodal=false",)),
 }
 STUDENT_ABLATIONS = {
-    "D": RunSpec("student_recurrent", "student", ("model.neuron=recurrent",), teacher=TEACHER),
+    "D": RunSpec("student_recurrent", "student", (*PAPER_STUDENT, "model.neuron=recurrent"), teacher=TEACHER),
     "F": STUDENT_ALONE,
     "F′": STUDENT_FIXED,  # not the paper's: KDM kept, only its learned weighting removed
 }
 
 FASNN_VARIANTS = {  # name -> (AST, FT, run); FA-SNN is the student itself
     "FA-SNN": (True, True, STUDENT),
-    "F-SNN": (False, True, RunSpec("student_fsnn", "student", ("model.adaptive_threshold=false",), teacher=TEACHER)),
-    "A-SNN": (True, False, RunSpec("student_asnn", "student", ("model.fourier=false",), teacher=TEACHER)),
+    "F-SNN": (False, True, RunSpec("student_fsnn", "student", (*PAPER_STUDENT, "model.adaptive_threshold=false"),
+                                   teacher=TEACHER)),
+    "A-SNN": (True, False, RunSpec("student_asnn", "student", (*PAPER_STUDENT, "model.fourier=false"),
+                                   teacher=TEACHER)),
     "SNN": (False, False, RunSpec("student_snn", "student",
-                                  ("model.adaptive_threshold=false", "model.fourier=false"), teacher=TEACHER)),
+                                  (*PAPER_STUDENT, "model.adaptive_threshold=false", "model.fourier=false"),
+                                  teacher=TEACHER)),
 }

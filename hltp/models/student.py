@@ -20,7 +20,10 @@ The spiking layer is :class:`fasnn.FASNN`. ``readout`` says what leaves it:
   ``enc = act(v_T + P spec)``.
 
 ``decoder.kind`` picks the trajectory decoder (``lstm``, ``oneshot``,
-``spiking``; :mod:`hltp.models.decoder`). Switches: ``visual_pooling`` (ablation A),
+``spiking``; :mod:`hltp.models.decoder`). The default is ``oneshot`` (not the paper's
+LSTM, ``decoder.kind=lstm``): measured side by side on US-101 (the README's efficiency
+table, 2 seeds) it is as accurate at 5 s and costs about 1/20 of the LSTM student's
+energy. Switches: ``visual_pooling`` (ablation A),
 ``neuron="recurrent"`` (ablation D: a GRU of similar size in place of the
 spiking layer), ``adaptive_threshold`` / ``fourier`` (SNN, A-SNN, F-SNN,
 FA-SNN), ``multimodal`` (ablation E), ``n_lat`` / ``n_lon`` (3 x 2 or 3 x 3);
@@ -67,7 +70,8 @@ class StudentConfig(PredictorConfig):
     # The FA-SNN neuron's constants (U0, eta, dt, rest, surrogate w_g and s, threshold floor):
     # the paper's by default; e.g. --set model.neuron_config.w_g=0.25 ablates the surrogate width.
     neuron_config: fasnn.NeuronConfig = field(default_factory=fasnn.NeuronConfig)
-    decoder: DecoderConfig = field(default_factory=lambda: DecoderConfig(hidden=80))
+    # The efficient default (module docstring); --set model.decoder.kind=lstm is the paper's.
+    decoder: DecoderConfig = field(default_factory=lambda: DecoderConfig(kind="oneshot", hidden=80))
 
 
 class Student(nn.Module):
