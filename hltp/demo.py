@@ -1,13 +1,14 @@
 """The end-to-end demo: the whole product on simulated traffic in a few minutes on a CPU.
 
-simulate -> prepare -> train teacher, KDM student, CS-LSTM (and the efficient student
-where this version has one) -> evaluate against constant velocity -> export the student
+simulate -> prepare -> train teacher, KDM student (the default, efficient one: one-shot
+decoder), CS-LSTM and the spike-driven student (spiking decoder reading the FA-SNN's spikes)
+-> evaluate against constant velocity -> export the student
 to ONNX (sequence and streaming graphs, verified with onnxruntime) -> energy and latency
 of every model -> plots -> REPORT.md. Everything is written under one folder::
 
     DIR/demo.json                     the demo's options (a rerun must use the same ones)
     DIR/sim/  DIR/data/               simulated NGSIM raw recording; prepared samples (cache hit on rerun)
-    DIR/teacher/ DIR/student/ DIR/cslstm/   training runs (a rerun finds them done, or resumes them)
+    DIR/teacher/ DIR/student/ DIR/cslstm/ DIR/student_spiking/   training runs (a rerun finds them done, or resumes them)
     DIR/eval_<model>.json             test-split reports, constant velocity included
     DIR/student.onnx, student_step.onnx, export_*.json   the exported student and its parity checks
     DIR/energy_<model>.json, bench_<model>.json           operation counts, energy, latency
@@ -20,8 +21,8 @@ The demo must finish in minutes on two CPU cores, so it trains small versions
 of the models (:data:`DEMO_MODEL_OVERRIDES`) on a seeded subset of the training
 samples (``max_train_samples``) for a few epochs, and scores a seeded subset of
 the test split (``max_eval_samples``; the reports give both counts). Its figures show the pipeline
-working, not the paper's accuracy; ``benchmarks/acceptance_us101.py`` trains the
-full-size models.
+working, not the paper's accuracy; ``hltp experiment all --budget cpu`` trains the
+full-size models (the README's US-101 tables).
 """
 
 from __future__ import annotations
@@ -40,7 +41,6 @@ from hltp.demo_steps import export_student, measure_models, write_report
 from hltp.errors import UserError
 from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import MeasureConfig
-from hltp.experiments.efficiency import unavailable
 from hltp.experiments.measure import checkpoint_stamp
 from hltp.io import atomic_write_json
 from hltp.plot_runs import PlotConfig, plot_runs
@@ -59,8 +59,8 @@ DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
     "cslstm": {"input_embedding_size": 16, "encoder_size": 32, "decoder_size": 64, "dyn_embedding_size": 16,
                "soc_conv_depth": 32, "conv_3x1_depth": 8, "velocity_anchor": True},
 }
-# The efficient student (issue 10's decoder and readout switches): trained when this version has them.
-EFFICIENT_STUDENT = {"decoder.kind": "spiking", "readout": "spikes"}
+# The spike-driven student: spikes carry between its layers, so it makes synaptic operations.
+SPIKING_STUDENT = {"decoder.kind": "spiking", "readout": "spikes"}
 DEMO_MEASURE = MeasureConfig(energy_samples=64, backends=("eager", "onnxruntime"), warmup=3, repeats=20,
                              throughput_repeats=2)
 
@@ -144,14 +144,8 @@ def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = 
     _train("teacher", "teacher", cfg, data, runs["teacher"], None, {}, log)
     _train("student", "student", cfg, data, runs["student"], runs["teacher"], {}, log)
     _train("cslstm", "cslstm", cfg, data, runs["cslstm"], None, {}, log)
-    why = unavailable(_model_overrides(EFFICIENT_STUDENT))
-    if why is None:
-        runs["student_efficient"] = out / "student_efficient"
-        _train("student_efficient", "student", cfg, data, runs["student_efficient"], runs["teacher"],
-               EFFICIENT_STUDENT, log)
-    else:
-        switches = ", ".join(f"{k}={v}" for k, v in EFFICIENT_STUDENT.items())
-        log(f"efficient student ({switches}): not available in this version ({why})")
+    runs["student_spiking"] = out / "student_spiking"
+    _train("student_spiking", "student", cfg, data, runs["student_spiking"], runs["teacher"], SPIKING_STUDENT, log)
 
     ecfg = EvalConfig(progress=cfg.progress, max_samples=cfg.max_eval_samples, seed=cfg.seed)
     evals = {name: _evaluate(out, name, run, data, ecfg, log) for name, run in runs.items()}
@@ -170,8 +164,8 @@ def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = 
     note = (f"Small demo models trained on {cfg.max_train_samples or 'all'} simulated training samples per epoch "
             f"for {cfg.epochs} epochs (CS-LSTM, smaller than published and with the same constant-velocity "
             f"anchor as the teacher and student: {cslstm_samples} samples for {cfg.cslstm_epochs} epochs); this "
-            "shows the whole path working, not the paper's accuracy. " + (
-                "" if why is None else f"The efficient student is not in this version ({why})."))
+            "shows the whole path working, not the paper's accuracy. `student` is the default student "
+            "(one-shot decoder); `student_spiking` reads the FA-SNN's spikes into a spiking decoder.")
     report = write_report(out, evals, measured, files, note)
     log(f"report: {report}")
     return list(evals.values())

@@ -9,7 +9,7 @@ import pytest
 from hltp import cli
 
 ARGS = ["--minutes", "0.5", "--epochs", "1", "--cslstm-epochs", "1", "--train-samples", "64", "--no-progress"]
-MODELS = ("teacher", "student", "cslstm")
+MODELS = ("teacher", "student", "cslstm", "student_spiking")
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -34,13 +34,13 @@ def test_demo_writes_the_whole_product_and_reruns_from_cache(tmp_path, capsys):
         assert energy["params"] == reports[m]["params"] and energy["macs_per_sample"] > 0
         assert {"eager", "onnxruntime"} <= set(bench["latency_ms"])
     for png in ("modes.png", "rmse_horizon.png", "training_curves.png", "kdm_curves.png", "heatmap_student.png",
-                "heatmap_student_efficient.png"):
+                "heatmap_student_spiking.png"):
         assert (out / png).read_bytes()[:8] == PNG and (out / png).with_suffix(".svg").exists()
     report = (out / "REPORT.md").read_text()
     for m in (*MODELS, "cv"):
         assert f"| {m} | " in report and f"{reports[m]['rmse_avg_m']:.3f}" in report
     assert "[student.onnx](student.onnx)" in report and "[energy_cslstm.json](energy_cslstm.json)" in report
-    assert "not available" in first or "student_efficient" in first  # the efficient student: trained or said
+    assert "student_spiking" in first  # the spike-driven student
     ckpt = (out / "student" / "checkpoint.pt").read_bytes()
     onnx = (out / "student.onnx").stat().st_mtime_ns
 
