@@ -69,8 +69,7 @@ def plot_training_curves(runs: dict[str, str | Path], out: str | Path, *, title:
                      label=f"{name} avg")
         ax_rmse.plot(epochs, [r.get("val_rmse_5s", math.nan) for r in rows], "s:", color=line.get_color(),
                      label=f"{name} 5 s")
-    ax_loss.set(xlabel="epoch", ylabel="loss (symlog)", title="training objective")
-    ax_loss.set_yscale("symlog")  # early losses are orders of magnitude above late ones; NLL may be < 0
+    ax_loss.set(xlabel="epoch", ylabel=f"loss ({_loss_scale(ax_loss)})", title="training objective")
     ax_rmse.set(xlabel="epoch", ylabel="RMSE (m)", title="validation RMSE (most likely mode)")
     for ax in (ax_loss, ax_rmse):
         _integer_epochs(ax)
@@ -123,6 +122,18 @@ def plot_predictions(predictions: dict[str, Prediction], hist: torch.Tensor, fut
     axes[-1, 0].set(xlabel="longitudinal y (m)")
     axes[0, 0].legend(fontsize=7, loc="upper left", ncol=2 + len(names))
     return save_figure(fig, out)
+
+
+def _loss_scale(ax) -> str:
+    """Symlog when the plotted losses span more than a decade (early losses can be orders of
+    magnitude above late ones, and an NLL may be negative), else linear, whose ticks stay
+    readable on a narrow range; returns the scale's name for the axis label."""
+    ys = np.abs(np.asarray([y for line in ax.get_lines() for y in line.get_ydata()], dtype=float))
+    ys = ys[np.isfinite(ys)]
+    if ys.size and ys.max() > 10 * max(ys.min(), 1.0):
+        ax.set_yscale("symlog")
+        return "symlog"
+    return "linear"
 
 
 def _integer_epochs(ax) -> None:
@@ -201,8 +212,7 @@ def plot_kdm_curves(runs: dict[str, str | Path], out: str | Path, *, title: str)
         for col in KDM_WEIGHTS:
             if rows and col in rows[0]:
                 axes[2].plot(epochs, [r[col] for r in rows], "o-", label=f"{name}: {col[6:]}")
-    axes[0].set(ylabel="trajectory NLL (symlog)", title="trajectory loss")
-    axes[0].set_yscale("symlog")  # NLL may be negative late in training
+    axes[0].set(ylabel=f"trajectory NLL ({_loss_scale(axes[0])})", title="trajectory loss")
     axes[1].set(ylabel="maneuver loss", title="maneuver loss")
     axes[2].set(ylabel="weight 1/(2σ²)", title="KDM's learned weights")
     if not axes[2].get_lines():
