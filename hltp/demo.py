@@ -53,7 +53,7 @@ DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
                 "itransformer.heads": 2, "itransformer.ff": 32, "itransformer.layers": 1,
                 "decoder.hidden": 32},
     "student": {"hidden": 32, "encoding": 16, "decoder.hidden": 32},
-    # 40 K instead of the published 195 K, and the teacher's and student's constant-velocity
+    # 50 K instead of the published 195 K parameters, and the teacher's and student's constant-velocity
     # anchor (not in CS-LSTM's paper): at the published size and without it, the demo's budget
     # left CS-LSTM behind constant velocity (9.3 vs 7.9 m on the demo's test samples).
     "cslstm": {"input_embedding_size": 16, "encoder_size": 32, "decoder_size": 64, "dyn_embedding_size": 16,
