@@ -57,3 +57,19 @@ def test_fasnn_wheel_contains_only_fasnn(tmp_path: Path) -> None:
         for line in meta.splitlines() if line.startswith("Requires-Dist:")
     )
     assert requires == ["numpy", "snntorch", "torch"]
+
+
+def test_every_application_package_is_in_the_wheel() -> None:
+    # A package folder missing from [tool.setuptools] packages works in an editable install
+    # and is absent from the wheel (hltp.experiments once was: `hltp demo` failed there).
+    import tomllib
+
+    setup = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {name: Path(folder) for name, folder in setup["package-dir"].items()}
+    folders.setdefault("hltp", Path("hltp"))
+    on_disk = set()
+    for top, folder in folders.items():
+        for init in (REPO / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(REPO / folder)
+            on_disk.add(".".join([top, *rel.parts]))
+    assert on_disk == set(setup["packages"])
