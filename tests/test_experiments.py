@@ -15,6 +15,7 @@ import pytest
 
 from hltp.cli import main
 from hltp.experiments import paper
+from hltp.experiments.specs import PAPER_STUDENT
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 TINY = ["--budget", "tiny", "--seeds", "2"]
@@ -153,16 +154,15 @@ def test_kdm_curves_one_row_per_epoch_with_learned_weights(tiny, capsys):
     assert rows["teacher"]["w_t_mean"] is None and 0 < rows["student with KDM"]["w_t_mean"]
 
 
-def test_efficiency_lists_unavailable_variants_without_numbers(tiny, capsys):
+def test_efficiency_measures_every_variant_with_both_switches_pinned(tiny, capsys):
     result, _ = experiment("efficiency", tiny, capsys)
     first, *variants = result["rows"]
-    assert first["available"] and first["run"] == "student" and "avg_mean" in first
-    for row in variants:
-        if not row["available"]:  # the decoder/readout switches are not in this version's student
-            assert "avg_mean" not in row and row["reason"]
-            assert f"{row['variant']}: not available" in " ".join(result["notes"])
-        else:
-            assert row["avg_mean"] > 0 and row["params"] > 0
+    assert first["run"] == "student" and first["overrides"] == list(PAPER_STUDENT)
+    assert [r["run"] for r in variants] == ["student_oneshot", "student_spiking", "student_spikes",
+                                            "student_spiking_spikes"]
+    for row in [first, *variants]:
+        assert row["avg_mean"] > 0 and row["params"] > 0
+        assert {o.split("=")[0] for o in row["overrides"]} == {"model.decoder.kind", "model.readout"}
 
 
 def test_a_killed_run_resumes_and_all_reuses_every_run(tiny, capsys, monkeypatch):

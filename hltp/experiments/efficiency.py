@@ -4,27 +4,21 @@ Each variant is a KDM student against the same teacher with ``model.decoder.kind
 (``lstm``, ``oneshot``, ``spiking``) and ``model.readout`` (``features``, ``spikes``)
 set; its row gives params, MACs, SOPs, energy and latency (seed-0 run, as in
 ``complexity``) and RMSE at 1-5 s over every seed, with the AVG difference from the
-student marked when within the seed spread. A variant whose switches this version's
-student does not have is listed as not available, never faked. The paper has no such
+student marked when within the seed spread. The paper has no such
 table (its student has one LSTM decoder reading features).
 """
 
 from __future__ import annotations
 
-from hltp.config import Overrides
-from hltp.errors import UserError
 from hltp.experiments import specs
 from hltp.experiments.complexity import COST_HEAD, cost_cells, cost_columns, measure
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner, RunSpec
 from hltp.experiments.stats import cell
-from hltp.models.registry import default_config
 from hltp.plots import plot_rmse_horizons
-from hltp.run_config import resolve_section
 
 TITLE = "Efficiency: the student's decoder and readout variants"
-# label -> the --set items of the variant (the first row is the student itself)
-# Every variant pins both switches, so the table means the same whatever the defaults are.
+# label -> the --set items of the variant (the first row is the paper's student); every variant pins both switches, so the table means the same whatever the defaults are.
 VARIANTS: dict[str, tuple[str, ...]] = {
     "student (LSTM decoder, feature readout)": specs.PAPER_STUDENT,
     "one-shot decoder": ("model.decoder.kind=oneshot", "model.readout=features"),
@@ -43,34 +37,19 @@ def variant_spec(label: str) -> RunSpec:
     return RunSpec(RUN_NAMES[label], "student", VARIANTS[label], teacher=specs.TEACHER)
 
 
-def unavailable(overrides: Overrides) -> str | None:
-    """Why this version's student cannot be built with ``overrides`` (``None``: it can)."""
-    try:
-        resolve_section("model", default_config("student"), None, overrides)
-    except UserError as e:
-        return str(e)
-    return None
-
-
 def run(runner: Runner) -> ExperimentResult:
     head = ["Variant", "--set", *COST_HEAD, *(f"{h} s" for h in range(1, 6)), "AVG", "Δ AVG vs student"]
     table, rows, notes, scores = [], [], [], {}
     reference = runner.rmse_by_seed(specs.STUDENT)
     for label, overrides in VARIANTS.items():
-        why = unavailable(overrides)
-        sets = " ".join(overrides) or "(defaults)"
-        if why is not None:
-            table.append([label, sets, *(["not available"] + ["-"] * (len(head) - 3))])
-            rows.append({"variant": label, "overrides": list(overrides), "available": False, "reason": why})
-            notes.append(f"{label}: not available in this version ({why}).")
-            continue
+        sets = " ".join(overrides)
         spec = variant_spec(label)
         vals = scores[label] = runner.rmse_by_seed(spec)
         cost = cost_columns(*measure(runner, spec))
         delta, within = versus(vals, reference) if spec is not specs.STUDENT else (None, None)
         table.append([label, sets, *cost_cells(cost), *(cell([v[j] for v in vals]) for j in range(6)),
                       delta_cell(delta, within)])
-        rows.append({"variant": label, "overrides": list(overrides), "available": True, "run": spec.name, **cost,
+        rows.append({"variant": label, "overrides": list(overrides), "run": spec.name, **cost,
                      **seed_columns(vals), "delta_avg_vs_student": delta, "within_seed_spread": within})
     plot = plot_rmse_horizons(scores, runner.out / "efficiency_rmse.png",
                               title=f"Student variants on {runner.data_label}, {runner.budget.name} budget, "
@@ -78,5 +57,4 @@ def run(runner: Runner) -> ExperimentResult:
     return ExperimentResult("efficiency", TITLE, [Table(head, table, "Ours (mean ± std over seeds):")], rows,
                             notes=[spread_legend(len(runner.seeds)), *notes,
                                    "The paper publishes no numbers for these variants."],
-                            plots=[plot, plot.with_suffix(".svg")],
-                            available=any(r["available"] for r in rows[1:]))
+                            plots=[plot, plot.with_suffix(".svg")])

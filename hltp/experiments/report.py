@@ -48,7 +48,6 @@ class ExperimentResult:
     rows: list[dict[str, Any]]
     notes: list[str] = field(default_factory=list)
     plots: list[Path] = field(default_factory=list)
-    available: bool = True  # False: nothing to measure yet (the notes say why)
 
 
 def seed_columns(per_seed: Sequence[Sequence[float]], columns: Sequence[str] = RMSE_COLUMNS) -> dict[str, Any]:
@@ -110,7 +109,7 @@ def write_result(out: Path, result: ExperimentResult, record: dict[str, Any], ar
             for row in result.rows]  # list cells (e.g. per-seed values) as one field
     atomic_write_text(out / f"{result.name}.csv", csv_text(flat))
     atomic_write_json(out / f"{result.name}.json", {
-        "experiment": result.name, "title": result.title, "available": result.available,
+        "experiment": result.name, "title": result.title,
         "command": argv, "rows": result.rows, "notes": result.notes,
         "tables": [{"caption": t.caption, "head": t.head, "rows": t.rows} for t in result.tables],
         "plots": [p.name for p in result.plots], **record})
