@@ -51,6 +51,7 @@ import numpy as np
 import torch
 
 import fasnn
+from fasnn.config import FIELDS as NEURON_FIELDS
 from hltp.errors import UserError
 
 RESET_KEY = "reset"
@@ -83,7 +84,7 @@ def lif_neuron_config(lif) -> fasnn.NeuronConfig:
         raise ValueError("this NIR LIF resets to v_reset; fasnn neurons reset by subtracting the "
                          "threshold, so the graph cannot be run by fasnn exactly")
     thresholds = np.asarray(lif.v_threshold, dtype=np.float32)  # (H,)
-    known = {k: float(meta[k]) for k in fasnn.NeuronConfig.__dataclass_fields__ if k in meta}
+    known = {k: float(meta[k]) for k in NEURON_FIELDS if k in meta}
     dt = known.setdefault("dt", 1.0)
     if "eta" not in known:  # invert the Euler step of lif_node
         known["eta"] = float(-dt / np.log(1.0 - dt / _uniform(np.asarray(lif.tau), "time constant")))

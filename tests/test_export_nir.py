@@ -18,6 +18,15 @@ from hltp_export.cli import main as export_main
 from hltp_export.nir import from_nir, lif_neuron_config, to_nir
 
 
+def saved_run(tmp_path: Path, kind: str, cfg, model: torch.nn.Module) -> Path:
+    """A run folder holding only ``model``'s checkpoint (what ``hltp-export nir`` reads)."""
+    run = tmp_path / "run"
+    run.mkdir()
+    save_checkpoint(run / "checkpoint.pt", {"kind": kind, "config": {"model": to_dict(cfg)},
+                                            "model": model.state_dict()})
+    return run
+
+
 @pytest.mark.parametrize("adaptive, fourier", [(True, True), (False, False), (True, False)])
 def test_round_trip_through_file_gives_identical_spikes(tmp_path: Path, adaptive: bool, fourier: bool) -> None:
     torch.manual_seed(1)
@@ -77,10 +86,7 @@ def test_foreign_reset_to_value_lif_is_refused() -> None:
 
 def test_cli_exports_student_layer(tmp_path: Path, capsys) -> None:
     cfg = StudentConfig(hidden=12, encoding=8, decoder=DecoderConfig(hidden=8))
-    run = tmp_path / "run"
-    run.mkdir()
-    save_checkpoint(run / "checkpoint.pt", {"kind": "student", "config": {"model": to_dict(cfg)},
-                                            "model": Student(cfg).state_dict()})
+    run = saved_run(tmp_path, "student", cfg, Student(cfg))
     assert export_main(["nir", str(run), "--out", str(tmp_path / "s.nir")]) == 0
     assert "identical spikes on 1536 neuron steps" in capsys.readouterr().out  # 8 x 16 x 12
     graph = nir.read(str(tmp_path / "s.nir"))
@@ -91,10 +97,7 @@ def test_cli_refuses_a_model_without_fasnn_layer(tmp_path: Path, capsys) -> None
     from hltp.models.cslstm import CSLSTM, CSLSTMConfig
 
     cfg = CSLSTMConfig()
-    run = tmp_path / "run"
-    run.mkdir()
-    save_checkpoint(run / "checkpoint.pt", {"kind": "cslstm", "config": {"model": to_dict(cfg)},
-                                            "model": CSLSTM(cfg).state_dict()})
+    run = saved_run(tmp_path, "cslstm", cfg, CSLSTM(cfg))
     assert export_main(["nir", str(run), "--out", str(tmp_path / "c.nir")]) == 2
     assert "one fasnn.FASNN layer; CSLSTM has 0" in capsys.readouterr().err
     assert not (tmp_path / "c.nir").exists()
@@ -103,10 +106,7 @@ def test_cli_refuses_a_model_without_fasnn_layer(tmp_path: Path, capsys) -> None
 def test_cli_exports_a_spiking_decoder(tmp_path: Path, capsys) -> None:
     cfg = StudentConfig(hidden=12, encoding=8, readout="spikes", decoder=DecoderConfig(hidden=8, kind="spiking"))
     torch.manual_seed(0)
-    run = tmp_path / "run"
-    run.mkdir()
-    save_checkpoint(run / "checkpoint.pt", {"kind": "student", "config": {"model": to_dict(cfg)},
-                                            "model": Student(cfg).state_dict()})
+    run = saved_run(tmp_path, "student", cfg, Student(cfg))
     out = tmp_path / "dec.nir"
     assert export_main(["nir", str(run), "--out", str(tmp_path / "s.nir"), "--decoder-out", str(out)]) == 0
     assert "spiking decoder, 8 recurrent LIF neurons, 25 steps; round trip: identical outputs" in \
@@ -118,10 +118,7 @@ def test_cli_exports_a_spiking_decoder(tmp_path: Path, capsys) -> None:
 
 def test_decoder_out_refused_without_a_spiking_decoder(tmp_path: Path, capsys) -> None:
     cfg = StudentConfig(hidden=12, encoding=8, decoder=DecoderConfig(hidden=8))
-    run = tmp_path / "run"
-    run.mkdir()
-    save_checkpoint(run / "checkpoint.pt", {"kind": "student", "config": {"model": to_dict(cfg)},
-                                            "model": Student(cfg).state_dict()})
+    run = saved_run(tmp_path, "student", cfg, Student(cfg))
     assert export_main(["nir", str(run), "--out", str(tmp_path / "s.nir"), "--decoder-out",
                         str(tmp_path / "d.nir")]) == 2
     assert "no spiking decoder" in capsys.readouterr().err
