@@ -71,11 +71,21 @@ def barrier(env: DistEnv) -> None:
         dist.barrier()
 
 
-def shutdown(env: DistEnv) -> None:
+def shutdown(env: DistEnv, clean: bool = True) -> None:
+    """Leave the process group.
+
+    After a ``clean`` run the ranks first meet at a barrier, so that none tears
+    its gloo connections down, and exits, while another still works (rank 0
+    writes the last checkpoint after the others are done); a rank leaving alone
+    can abort in gloo's teardown. After a failure there is no barrier: the other
+    ranks may never reach it.
+    """
     if env.distributed:
         import torch.distributed as dist
 
         if dist.is_initialized():
+            if clean:
+                dist.barrier()
             dist.destroy_process_group()
 
 

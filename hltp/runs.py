@@ -198,8 +198,9 @@ def train(req: TrainRequest, **kwargs) -> list[dict[str, Any]]:
     """Run (or resume) training to the end; returns the per-epoch history."""
     trainer, env = prepare_trainer(req, **kwargs)
     try:
-        if trainer.epoch >= trainer.tc.epochs:
-            return trainer.history
-        return trainer.fit()
-    finally:
-        shutdown(env)
+        history = trainer.history if trainer.epoch >= trainer.tc.epochs else trainer.fit()
+    except BaseException:
+        shutdown(env, clean=False)
+        raise
+    shutdown(env)
+    return history

@@ -65,3 +65,27 @@ def test_two_process_ddp_equals_single_process(tmp_path):
         assert a["val_rmse_avg"] == b["val_rmse_avg"] and a["train_loss"] == b["train_loss"]
     # Only rank 0 wrote the run folder, once: one header and two epoch rows.
     assert len((out / "metrics.csv").read_text().splitlines()) == 3
+
+
+def test_ranks_leave_the_group_together_after_a_clean_run(tmp_path):
+    # Rank 0 is still busy (writing its last checkpoint) when rank 1 is done: rank 1 must not tear
+    # the group down and exit before rank 0 gets there.
+    script = tmp_path / "leave_child.py"
+    script.write_text(textwrap.dedent(f"""
+        import time
+        from hltp.distributed import init_distributed, shutdown
+        env = init_distributed("cpu")
+        if env.rank == 0:
+            time.sleep(1.0)
+        entered = time.time()
+        shutdown(env)
+        with open({str(tmp_path)!r} + f"/rank{{env.rank}}.txt", "w") as f:
+            f.write(f"{{entered}} {{time.time()}}")
+    """))
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone",
+                           "--nproc-per-node", "2", str(script)],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (entered0, _), (_, left1) = [map(float, (tmp_path / f"rank{r}.txt").read_text().split()) for r in (0, 1)]
+    assert left1 >= entered0
