@@ -26,6 +26,11 @@ machine they decide the numbers; there the CPU-time figures with
 
     python benchmarks/model_speed.py
     python benchmarks/model_speed.py --models teacher --repeats 5 --threads 2
+    python benchmarks/model_speed.py --models teacher cslstm --precision fp32 bf16
+
+``--precision bf16`` runs the forwards under CPU autocast, as ``hltp train``
+and ``hltp eval --precision bf16`` do: a gain only on CPUs with bf16 matrix
+units (AMX, AVX512-BF16), where its GEMM rate is printed beside fp32's.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from hltp.data.synthetic import MemorySampleSet, synthetic_batch
 from hltp.distributed import DistEnv
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
 from hltp.objective_registry import build_objective
+from hltp.precision import PRECISIONS, autocast
 from hltp.teacher_cache import taught_split
 from hltp_energy.counts import count_operations
 
@@ -64,7 +70,8 @@ def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> tuple
     return statistics.median(wall), statistics.median(cpu)
 
 
-def measure(kind: str, batch_size: int, warmup: int, repeats: int) -> dict[str, tuple[float, float]]:
+def measure(kind: str, batch_size: int, warmup: int, repeats: int,
+            precision: str = "fp32") -> dict[str, tuple[float, float]]:
     torch.manual_seed(0)
     distilled = kind in (KDM, KDM_CACHED)
     teacher = build_model("teacher", default_config("teacher")).eval() if distilled else None
@@ -82,13 +89,15 @@ def measure(kind: str, batch_size: int, warmup: int, repeats: int) -> dict[str, 
 
     def train_step() -> None:
         optimizer.zero_grad(set_to_none=True)
-        objective(samples.batch(idx) if kind == KDM_CACHED else batch).total.backward()
+        with autocast("cpu", precision):  # as hltp train --precision
+            loss = objective(samples.batch(idx) if kind == KDM_CACHED else batch).total
+        loss.backward()
         optimizer.step()
 
     objective.train()
     train_s = median_seconds(train_step, warmup, repeats)
     model.eval()
-    with torch.inference_mode():  # as hltp eval runs
+    with torch.inference_mode(), autocast("cpu", precision):  # as hltp eval runs
         infer_s = median_seconds(lambda: model(batch), warmup, repeats)
         latency_s = median_seconds(lambda: model(single), warmup, repeats)
     workdir.cleanup()
@@ -100,10 +109,11 @@ def cell(wall_cpu: tuple[float, float]) -> str:
     return f"{wall_cpu[0]:.1f} ({wall_cpu[1]:.1f})"
 
 
-def gemm_gflops(warmup: int, repeats: int) -> tuple[float, float]:
-    """This machine's fp32 matrix-product rate at the current threads, GFLOP/s (wall, CPU):
-    the compute bound the models are measured against."""
-    a, b = torch.randn(2048, 512), torch.randn(512, 512)
+def gemm_gflops(warmup: int, repeats: int, precision: str = "fp32") -> tuple[float, float]:
+    """This machine's matrix-product rate at ``precision`` and the current threads, GFLOP/s
+    (wall, CPU): the compute bound the models are measured against."""
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+    a, b = torch.randn(2048, 512, dtype=dtype), torch.randn(512, 512, dtype=dtype)
     flops = 2 * 2048 * 512 * 512
     return tuple(flops / t / 1e9 for t in median_seconds(lambda: a @ b, warmup, 5 * repeats))
 
@@ -122,11 +132,11 @@ def ratio(a: tuple[float, float], b: tuple[float, float]) -> str:
     return f"{a[0] / b[0]:.2f}x wall, {a[1] / b[1]:.2f}x CPU"
 
 
-def summary(results: dict, args) -> None:
+def summary(results: dict, args, precision: str) -> None:
     """The issue-11 figures: ratios within this run and the fraction of the compute bound."""
-    print()
-    gemm = gemm_gflops(args.warmup, args.repeats)
-    print(f"fp32 GEMM (2048x512 @ 512x512): {gemm[0]:.1f} GFLOP/s wall, {gemm[1]:.1f} GFLOP/s CPU "
+    print(f"\n{precision}:")
+    gemm = gemm_gflops(args.warmup, args.repeats, precision)
+    print(f"{precision} GEMM (2048x512 @ 512x512): {gemm[0]:.1f} GFLOP/s wall, {gemm[1]:.1f} GFLOP/s CPU "
           f"at {torch.get_num_threads()} thread(s)")
     if "teacher" in results:
         teacher = results["teacher"]["train"]
@@ -153,18 +163,31 @@ def main() -> int:
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    parser.add_argument("--precision", nargs="+", choices=PRECISIONS, default=["fp32"],
+                        help="forwards under autocast as hltp train/eval --precision; several are "
+                             "measured side by side, with their ratios")
     args = parser.parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}")
-    print(f"{'model':<18} {'train samples/s':>20} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
+    print(f"{'model':<23} {'train samples/s':>15} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
           f"   (batch {args.batch}, median of {args.repeats}; wall (CPU))")
-    results = {}
-    for kind in args.models:
-        r = results[kind] = measure(kind, args.batch, args.warmup, args.repeats)
-        print(f"{kind:<18} {cell(r['train']):>20} {cell(r['infer']):>20} {cell(r['latency_ms']):>20}", flush=True)
-    summary(results, args)
+    results: dict[str, dict] = {}
+    for precision in args.precision:
+        results[precision] = {}
+        for kind in args.models:
+            r = results[precision][kind] = measure(kind, args.batch, args.warmup, args.repeats, precision)
+            name = kind if len(args.precision) == 1 else f"{kind} {precision}"
+            print(f"{name:<23} {cell(r['train']):>15} {cell(r['infer']):>20} {cell(r['latency_ms']):>20}",
+                  flush=True)
+    for precision in args.precision:
+        summary(results[precision], args, precision)
+    if "fp32" in results and "bf16" in results:
+        print("\nbf16 / fp32:")
+        for kind in args.models:
+            for figure in ("train", "infer"):
+                print(f"  {kind} {figure}: {ratio(results['bf16'][kind][figure], results['fp32'][kind][figure])}")
     print(f"load average at the end {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0
 

@@ -9,8 +9,12 @@ import torch
 
 import tiny_registry
 from hltp import cli
+from hltp.data.synthetic import synthetic_batch
 from hltp.errors import UserError
 from hltp.evaluate import EvalConfig, evaluate, evaluate_model
+from hltp.models.fusion import FusionConfig, FusionModule
+from hltp.models.registry import build_model, default_config
+from hltp.objective_registry import build_objective
 from hltp.precision import autocast
 from hltp.runs import TrainRequest, train
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
@@ -79,3 +83,31 @@ def test_precision_flag_choices(capsys):
     with pytest.raises(SystemExit):
         cli.main(["train", "teacher", "--data", "d", "--out", "o", "--precision", "fp16"])
     assert "invalid choice: 'fp16'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["teacher", "student", "cslstm"])
+def test_every_model_trains_a_step_under_cpu_bf16_autocast(kind):
+    grads = {}
+    for precision in ("fp32", "bf16"):
+        torch.manual_seed(0)
+        model = build_model(kind, default_config(kind))
+        objective = build_objective(kind, model).train()
+        with autocast("cpu", precision):
+            out = objective(synthetic_batch(6))
+        out.total.backward()
+        assert torch.isfinite(out.total)
+        grads[precision] = {n: p.grad for n, p in model.named_parameters() if p.grad is not None}
+    assert grads["bf16"].keys() == grads["fp32"].keys() and grads["fp32"]
+    assert all(torch.isfinite(g).all() for g in grads["bf16"].values())
+
+
+def test_fusion_attention_under_bf16_autocast_matches_fp32():
+    torch.manual_seed(0)
+    fuse = FusionModule(FusionConfig(d_model=16, heads=4, ff=32, layers=2)).eval()
+    temporal, spatial = torch.randn(3, 4, 24), torch.randn(3, 4, 8)
+    full, st_full = fuse(temporal, spatial)
+    with autocast("cpu", "bf16"):
+        half, st_half = fuse(temporal, spatial)
+    assert half.dtype == torch.bfloat16
+    torch.testing.assert_close(half.float(), full, rtol=0.05, atol=0.05)
+    torch.testing.assert_close(st_half.float(), st_full, rtol=0.05, atol=0.01)

@@ -101,10 +101,11 @@ class CSLSTM(nn.Module):
     def social_encoding(self, nbr_hist: Tensor, nbr_mask: Tensor) -> Tensor:
         """(B, G, T_h, 2), (B, G) -> (B, soc_embedding_size)."""
         b = nbr_hist.shape[0]
-        grid = nbr_hist.new_zeros(b, GRID_CELLS, self.cfg.encoder_size)  # (B, G, E)
-        if nbr_mask.any():
-            # Only occupied cells are encoded; empty cells stay zero, as in the original.
-            grid[nbr_mask] = self.encode_tracks(nbr_hist[nbr_mask])  # (K, E) into (B, G, E)
+        # Only occupied cells are encoded; empty cells stay zero, as in the original.
+        tracks = self.encode_tracks(nbr_hist[nbr_mask])  # (K, E), bf16 under autocast
+        grid = tracks.new_zeros(b, GRID_CELLS, self.cfg.encoder_size)  # (B, G, E)
+        if tracks.shape[0]:
+            grid[nbr_mask] = tracks
         grid = grid.view(b, GRID_LANES, GRID_ROWS, -1).permute(0, 3, 2, 1)  # (B, E, 13, 3)
         soc = self.act(self.conv_3x1(self.act(self.soc_conv(grid))))      # (B, C, 9, 1)
         return self.soc_maxpool(soc).flatten(1)                            # (B, C * 5)
