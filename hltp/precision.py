@@ -3,8 +3,10 @@
 ``fp32`` (the default) runs everything in float32. ``bf16`` runs the forward
 pass under ``torch.autocast`` in bfloat16 (matrix products and convolutions in
 bf16, reductions, softmax and the losses in float32 where autocast keeps them
-there); parameters, gradients and optimizer state stay float32. It is meant
-for GPUs; on a CPU without bf16 instructions it is slower than fp32.
+there); parameters, gradients and optimizer state stay float32. It pays on
+GPUs and on CPUs with bf16 matrix units (AMX, AVX512-BF16); on a CPU without
+them it is slower than fp32. ``benchmarks/model_speed.py --precision fp32
+bf16`` measures both on the machine at hand.
 
 >>> with autocast("cpu", "fp32"):
 ...     pass

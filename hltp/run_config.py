@@ -60,7 +60,7 @@ class TrainConfig:
     grad_clip: float = 10.0        # max gradient norm (CS-LSTM's 10); 0 disables
     seed: int = 0
     device: str = "cpu"
-    precision: str = "fp32"        # fp32, or bf16: forwards under autocast (meant for --device cuda)
+    precision: str = "fp32"        # fp32, or bf16: forwards under autocast (GPUs, CPUs with AMX)
     max_train_samples: int = 0     # train on a seeded random subset of this size; 0 = all
     max_val_samples: int = 0       # validate on a seeded random subset; 0 = all
     eval_batch_size: int = 1024

@@ -35,7 +35,8 @@ def register(subparsers) -> None:
     p.add_argument("--batch-size", type=int, default=1024)
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device (default cpu)")
     p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
-                   help="fp32 (default) or bf16: the forward under autocast, meant for --device cuda")
+                   help="fp32 (default) or bf16: the forward under autocast; faster on GPUs and "
+                        "on CPUs with bf16 matrix units (AMX)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar")
     add_threads_argument(p)

@@ -39,7 +39,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--device", choices=["cpu", "cuda"], help="device (default cpu)")
     p.add_argument("--precision", choices=list(PRECISIONS),
-                   help="fp32 (default) or bf16: forwards under autocast, meant for --device cuda")
+                   help="fp32 (default) or bf16: forwards under autocast; faster on GPUs and "
+                        "on CPUs with bf16 matrix units (AMX)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
