@@ -18,6 +18,7 @@ table (RMSE at 1-5 s on the most likely predicted maneuver, training samples/s,
 wall time per epoch) and writes it as ``OUT/acceptance.md`` and ``.json``.
 
     python benchmarks/acceptance_us101.py --out runs/acceptance   # the defaults: about 45 min on 2 cores
+    python benchmarks/acceptance_us101.py --out runs/acceptance-bf16 --teacher-precision bf16
 
 The defaults are the budget of the README's table: 3 epochs over all training
 samples, batch 64 at lr 2e-3 (more steps than the paper's batch 256 at 1e-3 in
@@ -37,6 +38,7 @@ from hltp.cli import main as hltp_main
 from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.io import atomic_write_json, atomic_write_text
 from hltp.plots import read_metrics_csv
+from hltp.precision import PRECISIONS
 from hltp.runs import TrainRequest, train
 
 REPO = Path(__file__).resolve().parents[1]
@@ -78,9 +80,14 @@ def main() -> None:
                    help="score a seeded subset of the test split of this size (0 = all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--only", nargs="*", help="train only these kinds (teacher student cslstm)")
+    p.add_argument("--threads", type=int, default=0,
+                   help="torch threads of every training (0: as this process has them, torch's default)")
+    p.add_argument("--teacher-precision", choices=PRECISIONS, default="fp32",
+                   help="the teacher's training precision (bf16: 1.5x faster on a CPU with AMX)")
     args = p.parse_args()
 
     out = Path(args.out)
+    began = time.perf_counter()
     data = prepare(out)
     ecfg = EvalConfig(max_samples=args.eval_samples, seed=args.seed)
     results = []
@@ -90,6 +97,10 @@ def main() -> None:
         run = out / folder
         overrides = {"train.max_train_samples": args.train_samples, "train.lr": args.lr,
                      "train.max_val_samples": args.val_samples, **extra}
+        if args.threads:
+            overrides["train.threads"] = args.threads
+        if kind == "teacher":
+            overrides["train.precision"] = args.teacher_precision
         if kind == "cslstm":  # CS-LSTM's MSE pre-training, scaled to the epoch budget (5 of 8)
             overrides["objective.loss.pretrain_epochs"] = max(1, round(args.epochs * 5 / 8))
         start = time.perf_counter()
@@ -108,6 +119,7 @@ def main() -> None:
     cv = evaluate_baseline("cv", data, ecfg)
     cv.update(name="constant velocity", samples_per_s=None, epoch_wall_s=None)
     results.append(cv)
+    total_s = time.perf_counter() - began  # of this invocation: reused runs take no time
 
     head = "| model | params | 1 s | 2 s | 3 s | 4 s | 5 s | avg | train samples/s | s/epoch |"
     lines = [head, "|" + "---|" * 10]
@@ -119,12 +131,14 @@ def main() -> None:
     table = "\n".join(lines)
     note = (f"US-101 excerpt, 70/10/20 by vehicle; {cv['samples']:,} of {cv['split_samples']:,} test "
             f"samples scored; {args.epochs} epochs on {args.train_samples or 'all'} training samples "
-            f"per epoch, batch {args.batch_size}, lr {args.lr:g}; RMSE (m) on the most likely "
+            f"per epoch, batch {args.batch_size}, lr {args.lr:g}, teacher trained in "
+            f"{args.teacher_precision}; {total_s / 60:.0f} min in all; RMSE (m) on the most likely "
             "predicted maneuver; samples/s and s/epoch of training (validation excluded).")
     print(note)
     print(table)
     atomic_write_text(out / "acceptance.md", note + "\n\n" + table + "\n")
-    atomic_write_json(out / "acceptance.json", {"note": note, "rows": results, "args": vars(args)})
+    atomic_write_json(out / "acceptance.json", {"note": note, "rows": results, "args": vars(args),
+                                                   "total_s": total_s})
     print(json.dumps({r["name"]: r["rmse_m"] for r in results}, indent=1))
 
 
