@@ -74,8 +74,9 @@ def self_attention(attn: nn.MultiheadAttention, x: Tensor, dropout: float) -> Te
     qkv = F.linear(x, attn.in_proj_weight, attn.in_proj_bias)  # (B, V, 3 d)
     q, k, val = qkv.view(b, v, 3, heads, d // heads).permute(2, 0, 3, 1, 4).unbind(0)  # 3 x (B, H, V, d_h)
     if q.device.type == "cpu" and q.dtype == torch.bfloat16:
-        # Under CPU autocast, bf16 attention's backward at this head size is about 2.7x slower
-        # than fp32's (measured, 2 x 64 x 4 x 192 x 16): the products around it stay bf16.
+        # On a CPU, bf16 attention's backward is about 2.7x slower than fp32's at this shape
+        # (measured at batch 64, 4 heads, 192 tokens of 16 features); the products around it
+        # stay bf16.
         with torch.autocast("cpu", enabled=False):
             out = F.scaled_dot_product_attention(q.float(), k.float(), val.float(),
                                                  dropout_p=dropout).to(q.dtype)  # (B, H, V, d_h)
