@@ -164,3 +164,17 @@ def test_checkpoint_with_other_optimizer_groups_is_refused(datasets, capsys, tmp
     fails_cleanly(["train", "student", "--data", str(datasets / "prep"), "--out", str(run), "--resume",
                    "--epochs", "2"], capsys, "parameter group(s), this version trains 1")
     assert (run / "checkpoint.pt").read_bytes() == before
+
+
+def test_eval_scores_a_seeded_subset_with_max_samples(datasets, cslstm_run, tmp_path, capsys):
+    reports = []
+    for name, seed in (("a", 0), ("b", 0), ("c", 1)):
+        out = tmp_path / f"{name}.json"
+        assert cli.main(["eval", str(cslstm_run), "--data", str(datasets / "prep"), "--max-samples", "20",
+                         "--seed", str(seed), "--json", str(out), "--no-progress"]) == 0
+        reports.append(json.loads(out.read_text()))
+    a, b, c = reports
+    assert a["samples"] == b["samples"] == c["samples"] == 20 and a["split_samples"] > 20
+    assert a["rmse_m"] == b["rmse_m"] and a["rmse_m"] != c["rmse_m"]  # the seed picks the subset
+    fails_cleanly(["eval", str(cslstm_run), "--data", str(datasets / "prep"), "--max-samples", "-1"],
+                  capsys, "--max-samples must be >= 0")

@@ -31,6 +31,9 @@ def register(subparsers) -> None:
                    help="drop this many seconds of history and fill them by linear interpolation")
     p.add_argument("--half-history", action="store_true",
                    help="feed only the last 1.5 s of history (HLTP++(h))")
+    p.add_argument("--max-samples", type=int, default=0, metavar="N",
+                   help="score a seeded random subset of N samples of the split (default 0: all)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the --max-samples subset (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
     p.add_argument("--batch-size", type=int, default=1024)
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device (default cpu)")
@@ -51,10 +54,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("give either a RUN folder or --baseline cv")
     if args.missing is not None and args.missing < 0:
         raise UserError(f"--missing must be >= 0 seconds, got {args.missing}")
+    if args.max_samples < 0:
+        raise UserError(f"--max-samples must be >= 0 (0 scores every sample), got {args.max_samples}")
     resolve_device(args.device)  # no GPU: one clear line before the data is read
     cfg = EvalConfig(split=args.split, missing_s=args.missing, half_history=args.half_history,
                      batch_size=args.batch_size, device=args.device, precision=args.precision,
-                     progress=args.progress)
+                     progress=args.progress, max_samples=args.max_samples, seed=args.seed)
     if args.baseline:
         report = evaluate_baseline(args.baseline, args.data, cfg)
     else:
