@@ -104,8 +104,7 @@ class CSLSTM(nn.Module):
         # Only occupied cells are encoded; empty cells stay zero, as in the original.
         tracks = self.encode_tracks(nbr_hist[nbr_mask])  # (K, E), bf16 under autocast
         grid = tracks.new_zeros(b, GRID_CELLS, self.cfg.encoder_size)  # (B, G, E)
-        if tracks.shape[0]:
-            grid[nbr_mask] = tracks
+        grid[nbr_mask] = tracks
         grid = grid.view(b, GRID_LANES, GRID_ROWS, -1).permute(0, 3, 2, 1)  # (B, E, 13, 3)
         soc = self.act(self.conv_3x1(self.act(self.soc_conv(grid))))      # (B, C, 9, 1)
         return self.soc_maxpool(soc).flatten(1)                            # (B, C * 5)
