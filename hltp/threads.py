@@ -5,7 +5,9 @@ on two cores run four busy threads that spin against each other (a small
 teacher fell from ~1,000 to 12 samples/s). Every compute command therefore
 takes ``--threads N`` (:func:`add_threads_argument`); its default,
 :func:`default_threads`, is the cores this process may run on
-(``os.sched_getaffinity``) that the load average leaves idle, divided among
+(``os.sched_getaffinity``) that other jobs leave idle right now (their idle
+time over a tenth of a second in ``/proc/stat``; the load average where there is
+no ``/proc/stat``), divided among
 the DDP ranks of this machine (``LOCAL_WORLD_SIZE``) and the data-loading
 workers. :func:`apply_threads`
 sets torch's intra-op and inter-op threads and ``OMP_NUM_THREADS`` (inherited
@@ -23,13 +25,20 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
+from pathlib import Path
 from typing import TextIO
 
 from hltp.errors import UserError
 
 THREADS_HELP = ("torch intra-/inter-op and OpenMP threads; by default the idle cores (those of this "
-                "process's CPU affinity that the load average leaves free) divided among the DDP ranks "
+                "process's CPU affinity that other jobs leave free) divided among the DDP ranks "
                 "on this machine")
+
+# How long busy_cores watches the CPUs: /proc/stat counts in 1/100 s ticks, so a tenth of a
+# second tells a busy core from an idle one and costs every command that much once.
+BUSY_WINDOW_S = 0.1
+PROC_STAT = Path("/proc/stat")
 
 
 def available_cores() -> int:
@@ -44,11 +53,11 @@ def default_threads(workers: int = 0, ranks: int | None = None, load: float | No
     """The available cores shared by ``ranks`` processes (default ``LOCAL_WORLD_SIZE``),
     each with ``workers`` data-loading workers besides itself; at least 1.
 
-    Available means in this process's CPU affinity and not already busy: with a
-    1-minute load average ``load`` (default :func:`load_average`) the other jobs
-    hold about that many cores, so only the rest (rounded) is shared out. Threads
-    beyond the idle cores only spin against the other jobs: on 2 cores beside
-    other work, training with 2 threads ran 8 times slower than with 1.
+    Available means in this process's CPU affinity and not already busy: other
+    jobs hold ``load`` cores (default :func:`busy_cores`), so only the rest
+    (rounded) is shared out. Threads beyond the idle cores only spin against the
+    other jobs: on 2 cores beside other work, training with 2 threads ran 8 times
+    slower than with 1.
 
     >>> default_threads(ranks=1, load=0.0) == available_cores()
     True
@@ -58,9 +67,47 @@ def default_threads(workers: int = 0, ranks: int | None = None, load: float | No
     if ranks is None:
         ranks = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
     cores = available_cores()
-    idle = cores - (load_average() if load is None else load)
+    idle = cores - (busy_cores() if load is None else load)
     usable = min(cores, max(1, int(idle + 0.5)))
     return max(1, usable // (max(1, ranks) * (1 + max(0, workers))))
+
+
+def cpu_ticks(cpus: set[int], stat: str) -> tuple[int, int]:
+    """(total, idle) jiffies of ``cpus`` in the text of ``/proc/stat`` (idle includes iowait).
+
+    >>> cpu_ticks({1}, "cpu  9 0 9 9 0 0 0 0\\ncpu0 5 0 5 5 0 0 0 0\\ncpu1 4 0 1 6 2 0 0 0\\n")
+    (13, 8)
+    """
+    total = idle = 0
+    for line in stat.splitlines():
+        name, *fields = line.split()
+        if name.startswith("cpu") and name[3:].isdigit() and int(name[3:]) in cpus:
+            ticks = [int(f) for f in fields[:8]]  # user nice system idle iowait irq softirq steal
+            total += sum(ticks)
+            idle += ticks[3] + ticks[4]
+    return total, idle
+
+
+def busy_cores(window_s: float = BUSY_WINDOW_S) -> float:
+    """How many of this process's cores other jobs keep busy now.
+
+    Their busy share over ``window_s`` seconds in ``/proc/stat``, times the
+    cores; where that file is missing, the 1-minute load average. Not the load
+    average everywhere: it counts tasks waiting on the disk and lags a minute,
+    and on an idle VM it stayed near 0.9, so the default took 1 of 2 idle cores.
+    """
+    cores = available_cores()
+    try:
+        cpus = os.sched_getaffinity(0)
+        before = cpu_ticks(cpus, PROC_STAT.read_text())
+        time.sleep(window_s)
+        after = cpu_ticks(cpus, PROC_STAT.read_text())
+    except (AttributeError, OSError, ValueError):  # not Linux, or no readable /proc
+        return min(float(cores), load_average())
+    total, idle = after[0] - before[0], after[1] - before[1]
+    if total <= 0:
+        return min(float(cores), load_average())
+    return cores * (1.0 - idle / total)
 
 
 def _positive(text: str) -> int:

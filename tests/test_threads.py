@@ -29,6 +29,7 @@ def restore_threads():
 
 def test_default_divides_the_available_cores_among_ranks_and_workers(monkeypatch):
     monkeypatch.setattr(threads.os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+    monkeypatch.setattr(threads, "busy_cores", lambda: 0.0)  # an idle machine
     monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
     assert threads.available_cores() == 8 and threads.default_threads() == 8
     monkeypatch.setenv("LOCAL_WORLD_SIZE", "2")
@@ -42,11 +43,38 @@ def test_default_leaves_the_cores_other_jobs_keep_busy(monkeypatch):
     monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
     assert threads.default_threads(load=0.4) == 8 and threads.default_threads(load=3.2) == 5
     assert threads.default_threads(load=3.2, ranks=2) == 2 and threads.default_threads(load=12.0) == 1
-    monkeypatch.setattr(threads, "load_average", lambda: 6.9)  # what the CLI default reads
+    monkeypatch.setattr(threads, "busy_cores", lambda: 6.9)  # what the CLI default reads
     assert threads.default_threads() == 1 and threads.apply_threads(None, warn=False) == 1
 
 
-def test_apply_sets_torch_and_openmp_and_can_be_called_again(capsys):
+def test_busy_cores_are_the_busy_share_of_this_processs_cpus_over_the_window(monkeypatch, tmp_path):
+    stat = tmp_path / "stat"
+    # cpu0 and cpu2 are ours; cpu1 (not in the affinity) is ignored whatever it does.
+    before = ("cpu  0 0 0 0 0 0 0 0\ncpu0 100 0 0 100 0 0 0 0\ncpu1 0 0 0 0 0 0 0 0\n"
+              "cpu2 50 0 0 50 0 0 0 0\nintr 1\n")
+    after = ("cpu  0 0 0 0 0 0 0 0\ncpu0 175 0 5 115 5 0 0 0\ncpu1 900 0 0 0 0 0 0 0\n"
+             "cpu2 50 0 0 150 0 0 0 0\nintr 2\n")
+    monkeypatch.setattr(threads, "PROC_STAT", stat)
+    monkeypatch.setattr(threads.os, "sched_getaffinity", lambda pid: {0, 2}, raising=False)
+    monkeypatch.setattr(threads.time, "sleep", lambda s: stat.write_text(after))
+    # cpu0: 80 of 100 ticks busy (iowait counts as idle); cpu2: 0 of 100.
+    stat.write_text(before)
+    assert threads.busy_cores() == pytest.approx(2 * 80 / 200)
+    stat.write_text(before)
+    assert threads.default_threads(ranks=1) == 1  # 1.2 cores idle
+    stat.write_text(before)
+    monkeypatch.setattr(threads.time, "sleep", lambda s: None)  # no tick passed: the load average
+    monkeypatch.setattr(threads, "load_average", lambda: 0.25)
+    assert threads.busy_cores() == 0.25
+    stat.unlink()  # no /proc/stat: the load average, at most the cores
+    monkeypatch.setattr(threads, "load_average", lambda: 7.5)
+    assert threads.busy_cores() == 2.0
+    monkeypatch.setattr(threads, "load_average", lambda: 0.6)
+    assert threads.busy_cores() == 0.6 and threads.default_threads(ranks=1) == 1
+
+
+def test_apply_sets_torch_and_openmp_and_can_be_called_again(capsys, monkeypatch):
+    monkeypatch.setattr(threads, "busy_cores", lambda: 0.0)  # the same default in both calls below
     assert threads.apply_threads(1) == 1
     assert torch.get_num_threads() == 1 and os.environ["OMP_NUM_THREADS"] == "1"
     assert threads.apply_threads(2) == 2  # a second call (inter-op already fixed) does not fail
