@@ -255,6 +255,19 @@ def test_temporal_encoder_present_agents_only_equals_all_agents(steps):
         torch.testing.assert_close(g_f, g_s, atol=1e-5, rtol=1e-4)
 
 
+def test_temporal_attention_of_a_sample_without_present_agents_is_the_output_bias():
+    torch.manual_seed(11)
+    enc = TemporalEncoder(TemporalConfig(embed=8, hidden=12, heads=3))
+    vis = torch.randn(3, 40, 8, 4)
+    mask = torch.rand(3, 40) < 0.5
+    mask[1] = False  # nothing to attend to, not even the target
+    out = enc(vis, mask)
+    torch.testing.assert_close(out[1], enc.attention.out_proj.bias.expand(4, -1), atol=0, rtol=0)
+    # The other samples do not see it: each alone gives the same numbers.
+    for i in (0, 2):
+        torch.testing.assert_close(out[i], enc(vis[i:i + 1], mask[i:i + 1])[0], atol=1e-6, rtol=0)
+
+
 def test_fusion_layers_equal_torchs_transformer_encoder():
     torch.manual_seed(10)
     fuse = FusionModule(FusionConfig(d_model=8, heads=2, ff=12, layers=2, dropout=0.0))
