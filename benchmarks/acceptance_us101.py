@@ -13,7 +13,9 @@ the same epochs and the same training-sample budget:
   the modulation alone ablated),
 - CS-LSTM (its MSE pre-training takes 5/8 of the epochs, as 5 of its authors' 8),
 
-and evaluates them and constant velocity on the held-out test vehicles. Prints one
+The two distilled students read one cache of the teacher's outputs
+(``OUT/teacher_outputs``), built once. The script then evaluates every model and
+constant velocity on the held-out test vehicles. Prints one
 table (RMSE at 1-5 s on the most likely predicted maneuver, training samples/s,
 wall time per epoch) and writes it as ``OUT/acceptance.md`` and ``.json``.
 
@@ -101,6 +103,8 @@ def main() -> None:
             overrides["train.threads"] = args.threads
         if kind == "teacher":
             overrides["train.precision"] = args.teacher_precision
+        if teacher:  # both distilled students read one cache of the teacher's outputs
+            overrides["objective.kdm.teacher_cache_dir"] = str(out / "teacher_outputs")
         if kind == "cslstm":  # CS-LSTM's MSE pre-training, scaled to the epoch budget (5 of 8)
             overrides["objective.loss.pretrain_epochs"] = max(1, round(args.epochs * 5 / 8))
         start = time.perf_counter()

@@ -27,6 +27,10 @@ machine they decide the numbers; there the CPU-time figures with
     python benchmarks/model_speed.py
     python benchmarks/model_speed.py --models teacher --repeats 5 --threads 2
     python benchmarks/model_speed.py --models teacher cslstm --precision fp32 bf16
+    python benchmarks/model_speed.py --models teacher --occupancy 0.02   # as sparse as US-101
+
+``--occupancy`` sets how many neighbours the synthetic scenes hold: the teacher's
+temporal encoder runs on the present agents only, so its speed depends on it.
 
 ``--precision bf16`` runs the forwards under CPU autocast, as ``hltp train``
 and ``hltp eval --precision bf16`` do: a gain only on CPUs with bf16 matrix
@@ -71,7 +75,7 @@ def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> tuple
 
 
 def measure(kind: str, batch_size: int, warmup: int, repeats: int,
-            precision: str = "fp32") -> dict[str, tuple[float, float]]:
+            precision: str = "fp32", occupancy: float = 0.4) -> dict[str, tuple[float, float]]:
     torch.manual_seed(0)
     distilled = kind in (KDM, KDM_CACHED)
     teacher = build_model("teacher", default_config("teacher")).eval() if distilled else None
@@ -79,7 +83,8 @@ def measure(kind: str, batch_size: int, warmup: int, repeats: int,
     model = build_model(model_kind, default_config(model_kind))
     objective = build_objective(model_kind, model, teacher=teacher)
     optimizer = torch.optim.Adam([p for p in objective.parameters() if p.requires_grad], lr=1e-4)
-    batch, single = synthetic_batch(batch_size), synthetic_batch(1, seed=1)
+    batch = synthetic_batch(batch_size, occupancy=occupancy)
+    single = synthetic_batch(1, seed=1, occupancy=occupancy)
     samples, idx = MemorySampleSet(batch), np.arange(batch_size)
     workdir = tempfile.TemporaryDirectory()
     if kind == KDM_CACHED:
@@ -118,13 +123,14 @@ def gemm_gflops(warmup: int, repeats: int, precision: str = "fp32") -> tuple[flo
     return tuple(flops / t / 1e9 for t in median_seconds(lambda: a @ b, warmup, 5 * repeats))
 
 
-def train_flops_per_sample(kind: str, batch_size: int) -> float:
+def train_flops_per_sample(kind: str, batch_size: int, occupancy: float) -> float:
     """FLOPs of one training sample: 2 x the forward's MACs (counted by hltp_energy) x 3, the
     usual estimate of forward + backward (the backward takes about twice the forward)."""
     torch.manual_seed(0)
     model = build_model(kind, default_config(kind))
     objective = build_objective(kind, model).train()
-    macs = count_operations(objective, synthetic_batch(batch_size), samples=batch_size).total().macs
+    batch = synthetic_batch(batch_size, occupancy=occupancy)
+    macs = count_operations(objective, batch, samples=batch_size).total().macs
     return 6.0 * macs / batch_size
 
 
@@ -140,7 +146,7 @@ def summary(results: dict, args, precision: str) -> None:
           f"at {torch.get_num_threads()} thread(s)")
     if "teacher" in results:
         teacher = results["teacher"]["train"]
-        flops = train_flops_per_sample("teacher", args.batch)
+        flops = train_flops_per_sample("teacher", args.batch, args.occupancy)
         bound = tuple(1e9 * g / flops for g in gemm)
         print(f"teacher train: {flops / 1e6:.0f} MFLOP/sample (6 x forward MACs) -> compute bound "
               f"{bound[0]:.0f} samples/s wall ({bound[1]:.0f} CPU); reached {teacher[0] / bound[0]:.0%} "
@@ -166,18 +172,24 @@ def main() -> int:
     parser.add_argument("--precision", nargs="+", choices=PRECISIONS, default=["fp32"],
                         help="forwards under autocast as hltp train/eval --precision; several are "
                              "measured side by side, with their ratios")
+    parser.add_argument("--occupancy", type=float, default=0.4,
+                        help="share of the 39 neighbour cells holding a vehicle (0.4: dense traffic, "
+                             "16 neighbours; the US-101 excerpt has 0.02, the simulator's default 0.09)")
     args = parser.parse_args()
+    if not 0.0 <= args.occupancy <= 1.0:
+        parser.error(f"--occupancy must be within [0, 1], got {args.occupancy}")
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}")
     print(f"{'model':<23} {'train samples/s':>15} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
-          f"   (batch {args.batch}, median of {args.repeats}; wall (CPU))")
+          f"   (batch {args.batch}, occupancy {args.occupancy}, median of {args.repeats}; wall (CPU))")
     results: dict[str, dict] = {}
     for precision in args.precision:
         results[precision] = {}
         for kind in args.models:
-            r = results[precision][kind] = measure(kind, args.batch, args.warmup, args.repeats, precision)
+            r = results[precision][kind] = measure(kind, args.batch, args.warmup, args.repeats, precision,
+                                                   args.occupancy)
             name = kind if len(args.precision) == 1 else f"{kind} {precision}"
             print(f"{name:<23} {cell(r['train']):>15} {cell(r['infer']):>20} {cell(r['latency_ms']):>20}",
                   flush=True)
