@@ -49,6 +49,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from hltp.allocator import keep_freed_memory
 from hltp.data.synthetic import MemorySampleSet, synthetic_batch
 from hltp.distributed import DistEnv
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
@@ -176,12 +177,14 @@ def main() -> int:
                         help="share of the 39 neighbour cells holding a vehicle (0.4: dense traffic, "
                              "16 neighbours; the US-101 excerpt has 0.02, the simulator's default 0.09)")
     args = parser.parse_args()
+    kept = keep_freed_memory()  # as every hltp compute command (HLTP_KEEP_FREED_MEMORY=0: not)
     if not 0.0 <= args.occupancy <= 1.0:
         parser.error(f"--occupancy must be within [0, 1], got {args.occupancy}")
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}")
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}, "
+          f"freed memory kept for reuse: {'yes' if kept else 'no'} (hltp.allocator)")
     print(f"{'model':<23} {'train samples/s':>15} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
           f"   (batch {args.batch}, occupancy {args.occupancy}, median of {args.repeats}; wall (CPU))")
     results: dict[str, dict] = {}

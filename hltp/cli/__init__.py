@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 
+from hltp.allocator import keep_freed_memory
 from hltp.errors import UserError
 from hltp.threads import apply_threads_argument
 
@@ -48,9 +49,12 @@ def version_line(prog: str) -> str:
 def run_command(func, args: argparse.Namespace, prog: str) -> int:
     """Call ``func(args)``; a :class:`UserError` becomes one line and exit code 2.
 
-    A command with ``--threads`` gets its threads applied first (:mod:`hltp.threads`).
+    A command with ``--threads`` (a compute command) gets its threads applied first
+    (:mod:`hltp.threads`) and keeps freed memory for reuse (:mod:`hltp.allocator`).
     """
     try:
+        if hasattr(args, "threads"):
+            keep_freed_memory()
         apply_threads_argument(args)
         return int(func(args) or 0)
     except UserError as e:

@@ -1,0 +1,47 @@
+"""Keep freed memory in the process: big tensors stop paying for fresh pages on every batch.
+
+glibc's ``malloc`` serves every request above its mmap threshold (a few MB by
+default, at most 32 MB as it adapts) with a fresh ``mmap`` and returns it to the
+system on ``free``; the next batch's tensor of the same size is new memory again,
+and the kernel clears and maps each of its pages on first touch. The teacher's
+activations are such tensors ((B, 192, 150) floats in the iTransformer, 29 MB at
+batch 256), so on a CPU its evaluation ran about 1.5x slower at batch 1024 than
+at 64. :func:`keep_freed_memory` raises the mmap and trim thresholds (1 and 2
+GiB) so freed memory stays in the heap and is reused; measured at 2 threads, the
+teacher then evaluated as fast at batch 1024 as at 64 (about 1,000 samples/s
+against 640-700 before) and trained about 10 % faster.
+
+The cost: the process keeps its peak heap until it exits. Every compute command
+(those with ``--threads``) calls it at start; ``HLTP_KEEP_FREED_MEMORY=0`` turns it
+off. Where ``mallopt`` does not exist (macOS, musl) or refuses the threshold, nothing
+changes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+
+M_TRIM_THRESHOLD = -1  # glibc's mallopt parameter numbers (malloc.h)
+M_MMAP_THRESHOLD = -3
+MMAP_THRESHOLD = 1 << 30
+TRIM_THRESHOLD = (1 << 31) - 1  # the largest int mallopt takes
+
+
+def keep_freed_memory() -> bool:
+    """Raise glibc's mmap and trim thresholds for this process; True if they were raised."""
+    if os.environ.get("HLTP_KEEP_FREED_MEMORY", "1") == "0":
+        return False
+    name = ctypes.util.find_library("c")
+    try:
+        mallopt = ctypes.CDLL(name).mallopt if name else None
+    except (OSError, AttributeError):
+        mallopt = None
+    if mallopt is None:
+        return False
+    # The mmap threshold first: setting either one stops glibc adapting them, so a refused
+    # mmap threshold must leave the trim threshold alone (a fixed small mmap threshold is slower).
+    if mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD) != 1:
+        return False
+    return mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1
