@@ -175,6 +175,8 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     if len(train_set) == 0:
         raise UserError(f"{req.data}: the train split is empty (prepared with --splits 0,0,100?)")
     check_precision(cfg.train.precision)
+    if cfg.train.eval_batch_size < 1:
+        raise UserError(f"train.eval_batch_size must be >= 1, got {cfg.train.eval_batch_size}")
     if cfg.train.threads:
         apply_threads(cfg.train.threads, warn=False)
     cfg.train.threads = torch.get_num_threads()  # recorded in config.json and the checkpoint

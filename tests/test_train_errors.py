@@ -178,3 +178,16 @@ def test_eval_scores_a_seeded_subset_with_max_samples(datasets, cslstm_run, tmp_
     assert a["rmse_m"] == b["rmse_m"] and a["rmse_m"] != c["rmse_m"]  # the seed picks the subset
     fails_cleanly(["eval", str(cslstm_run), "--data", str(datasets / "prep"), "--max-samples", "-1"],
                   capsys, "--max-samples must be >= 0")
+
+
+def test_a_negative_evaluation_batch_is_a_clear_error(datasets, cslstm_run, tmp_path, capsys):
+    prep = str(datasets / "prep")
+    fails_cleanly(["eval", str(cslstm_run), "--data", prep, "--batch-size", "-2"], capsys,
+                  "--batch-size must be >= 1, got -2")
+    fails_cleanly(["predict", str(cslstm_run), "--data", prep, "--out", str(tmp_path / "p.csv"),
+                   "--batch-size", "0"], capsys, "--batch-size must be >= 1, got 0")
+    run = tmp_path / "neg"
+    fails_cleanly(["train", "student", "--data", prep, "--out", str(run), "--no-teacher", "--epochs", "1",
+                   "--set", "train.eval_batch_size=-1", *TINY_STUDENT], capsys,
+                  "train.eval_batch_size must be >= 1, got -1")
+    assert not run.exists() or not any(run.iterdir())

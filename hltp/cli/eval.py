@@ -35,7 +35,7 @@ def register(subparsers) -> None:
                    help="score a seeded random subset of N samples of the split (default 0: all)")
     p.add_argument("--seed", type=int, default=0, help="seed of the --max-samples subset (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
-    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--batch-size", type=int, default=1024, metavar="N", help="samples per forward (default 1024)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device (default cpu)")
     p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
                    help="fp32 (default) or bf16: the forward under autocast; faster on GPUs and "
@@ -56,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--missing must be >= 0 seconds, got {args.missing}")
     if args.max_samples < 0:
         raise UserError(f"--max-samples must be >= 0 (0 scores every sample), got {args.max_samples}")
+    if args.batch_size < 1:
+        raise UserError(f"--batch-size must be >= 1, got {args.batch_size}")
     resolve_device(args.device)  # no GPU: one clear line before the data is read
     cfg = EvalConfig(split=args.split, missing_s=args.missing, half_history=args.half_history,
                      batch_size=args.batch_size, device=args.device, precision=args.precision,

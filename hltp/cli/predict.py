@@ -33,7 +33,7 @@ def register(subparsers) -> None:
                    help="table to write (format from the suffix)")
     p.add_argument("--max-samples", type=int, default=0, metavar="N",
                    help="predict a seeded random subset of N samples (default 0: all)")
-    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--batch-size", type=int, default=1024, metavar="N", help="samples per forward (default 1024)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar (TQDM_DISABLE=1 also turns it off)")
@@ -51,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--out {args.out}: expected a .parquet or .csv file")
     if args.max_samples < 0:
         raise UserError(f"--max-samples must be >= 0, got {args.max_samples}")
+    if args.batch_size < 1:
+        raise UserError(f"--batch-size must be >= 1, got {args.batch_size}")
     model, ckpt, model_cfg = load_model(args.run)
     manifest, samples = open_split(args.data, args.split)
     check_data_fits(manifest, model_cfg, str(args.data))
