@@ -19,8 +19,10 @@ constant velocity on the held-out test vehicles. Prints one
 table (RMSE at 1-5 s on the most likely predicted maneuver, training samples/s,
 wall time per epoch) and writes it as ``OUT/acceptance.md`` and ``.json``.
 
-    python benchmarks/acceptance_us101.py --out runs/acceptance   # the defaults: about 45 min on 2 cores
-    python benchmarks/acceptance_us101.py --out runs/acceptance-bf16 --teacher-precision bf16
+    python benchmarks/acceptance_us101.py --out runs/acceptance   # the defaults (an fp32 teacher)
+    python benchmarks/acceptance_us101.py --out runs/acceptance-bf16 --teacher-precision bf16 --threads 2
+
+The second took 27 min on this project's 2-core machine (with AMX for bf16).
 
 The defaults are the budget of the README's table: 3 epochs over all training
 samples, batch 64 at lr 2e-3 (more steps than the paper's batch 256 at 1e-3 in
