@@ -80,7 +80,7 @@ def cpu_ticks(cpus: set[int], stat: str) -> tuple[int, int]:
     """
     total = idle = 0
     for line in stat.splitlines():
-        name, *fields = line.split()
+        name, *fields = line.split() or [""]
         if name.startswith("cpu") and name[3:].isdigit() and int(name[3:]) in cpus:
             ticks = [int(f) for f in fields[:8]]  # user nice system idle iowait irq softirq steal
             total += sum(ticks)

@@ -79,15 +79,16 @@ def attend_present(attn: nn.MultiheadAttention, h: Tensor, rows: Tensor, agent_m
     is_key = agent_mask.flatten()[rows]  # (P,)
     sample = (rows // a)[is_key]  # (K,) the sample of each key row
     k, v = F.linear(h[is_key], w_kv, b_kv).chunk(2, dim=-1)  # 2 x (K, Q, D)
-    k, v = (t.unflatten(-1, (heads, d // heads)) for t in (k, v))  # (K, Q, H, d_h)
-    score = (q.unflatten(-1, (heads, d // heads))[sample] * k).sum(-1).float() * (d // heads) ** -0.5  # (K, Q, H)
+    q, k, v = (t.unflatten(-1, (heads, d // heads)) for t in (q, k, v))  # (B or K, Q, H, d_h)
+    score = (q[sample] * k).sum(-1).float() * (d // heads) ** -0.5  # (K, Q, H)
     # Softmax within each sample: shifted by the sample's largest score (not differentiated,
     # the softmax does not depend on it), normalised by the sum of its keys.
     top = score.new_full((b, *score.shape[1:]), float("-inf"))
     top = top.scatter_reduce(0, sample[:, None, None].expand_as(score), score.detach(), "amax")  # (B, Q, H)
     e = torch.exp(score - top[sample])  # (K, Q, H)
     weight = e / e.new_zeros(top.shape).index_add(0, sample, e)[sample]  # (K, Q, H)
-    out = v.new_zeros(b, *v.shape[1:]).index_add(0, sample, weight.to(v.dtype)[..., None] * v)  # (B, Q, H, d_h)
+    out = v.new_zeros(b, *v.shape[1:])
+    out = out.index_add(0, sample, weight.to(v.dtype)[..., None] * v)  # (B, Q, H, d_h)
     return attn.out_proj(out.flatten(2))  # (B, Q, D)
 
 
