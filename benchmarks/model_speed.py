@@ -28,6 +28,7 @@ machine they decide the numbers; there the CPU-time figures with
     python benchmarks/model_speed.py --models teacher --repeats 5 --threads 2
     python benchmarks/model_speed.py --models teacher cslstm --precision fp32 bf16
     python benchmarks/model_speed.py --models teacher --occupancy 0.02   # as sparse as US-101
+    python benchmarks/model_speed.py --models teacher --batch 64 --threads 1 --profile 10
 
 ``--occupancy`` sets how many neighbours the synthetic scenes hold: the teacher's
 temporal encoder runs on the present agents only, so its speed depends on it.
@@ -76,7 +77,7 @@ def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> tuple
 
 
 def measure(kind: str, batch_size: int, warmup: int, repeats: int,
-            precision: str = "fp32", occupancy: float = 0.4) -> dict[str, tuple[float, float]]:
+            precision: str = "fp32", occupancy: float = 0.4, profile: int = 0) -> dict[str, tuple[float, float]]:
     torch.manual_seed(0)
     distilled = kind in (KDM, KDM_CACHED)
     teacher = build_model("teacher", default_config("teacher")).eval() if distilled else None
@@ -106,9 +107,25 @@ def measure(kind: str, batch_size: int, warmup: int, repeats: int,
     with torch.inference_mode(), autocast("cpu", precision):  # as hltp eval runs
         infer_s = median_seconds(lambda: model(batch), warmup, repeats)
         latency_s = median_seconds(lambda: model(single), warmup, repeats)
+        if profile:
+            print_profile(f"{kind} {precision} infer, batch {batch_size}", lambda: model(batch), profile)
+    if profile:
+        objective.train()
+        print_profile(f"{kind} {precision} train step, batch {batch_size}", train_step, profile)
     workdir.cleanup()
     return {"train": tuple(batch_size / t for t in train_s), "infer": tuple(batch_size / t for t in infer_s),
             "latency_ms": tuple(1e3 * t for t in latency_s)}
+
+
+def print_profile(title: str, fn: Callable[[], object], rows: int) -> None:
+    """The ``rows`` operators of ``fn`` (3 calls under ``torch.profiler``) with the most self CPU time."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(3):
+            fn()
+    print(f"\nprofile: {title} (3 calls)")
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=rows))
 
 
 def cell(wall_cpu: tuple[float, float]) -> str:
@@ -176,6 +193,9 @@ def main() -> int:
     parser.add_argument("--occupancy", type=float, default=0.4,
                         help="share of the 39 neighbour cells holding a vehicle (0.4: dense traffic, "
                              "16 neighbours; the US-101 excerpt has 0.02, the simulator's default 0.09)")
+    parser.add_argument("--profile", type=int, default=0, metavar="N",
+                        help="also print the N operators with the most self CPU time in each model's "
+                             "training step and inference (torch.profiler)")
     args = parser.parse_args()
     kept = keep_freed_memory()  # as every hltp compute command (HLTP_KEEP_FREED_MEMORY=0: not)
     if not 0.0 <= args.occupancy <= 1.0:
@@ -192,7 +212,7 @@ def main() -> int:
         results[precision] = {}
         for kind in args.models:
             r = results[precision][kind] = measure(kind, args.batch, args.warmup, args.repeats, precision,
-                                                   args.occupancy)
+                                                   args.occupancy, args.profile)
             name = kind if len(args.precision) == 1 else f"{kind} {precision}"
             print(f"{name:<23} {cell(r['train']):>15} {cell(r['infer']):>20} {cell(r['latency_ms']):>20}",
                   flush=True)
