@@ -1,8 +1,8 @@
 """Keep freed memory in the process: big tensors stop paying for fresh pages on every batch.
 
-glibc's ``malloc`` serves every request above its mmap threshold (a few MB by
-default, at most 32 MB as it adapts) with a fresh ``mmap`` and returns it to the
-system on ``free``; the next batch's tensor of the same size is new memory again,
+glibc's ``malloc`` serves every request above its mmap threshold (128 KiB at
+first, rising to at most 32 MiB as it adapts) with a fresh ``mmap`` and returns
+it to the system on ``free``; the next batch's tensor of the same size is new memory again,
 and the kernel clears and maps each of its pages on first touch. The teacher's
 activations are such tensors ((B, 192, 150) floats in the iTransformer, 29 MB at
 batch 256), so on a CPU its evaluation ran about 1.5x slower at batch 1024 than
