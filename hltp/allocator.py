@@ -20,7 +20,6 @@ changes.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 
 M_TRIM_THRESHOLD = -1  # glibc's mallopt parameter numbers (malloc.h)
@@ -33,12 +32,9 @@ def keep_freed_memory() -> bool:
     """Raise glibc's mmap and trim thresholds for this process; True if they were raised."""
     if os.environ.get("HLTP_KEEP_FREED_MEMORY", "1") == "0":
         return False
-    name = ctypes.util.find_library("c")
     try:
-        mallopt = ctypes.CDLL(name).mallopt if name else None
-    except (OSError, AttributeError):
-        mallopt = None
-    if mallopt is None:
+        mallopt = ctypes.CDLL(None).mallopt  # the C library this process already runs on
+    except (OSError, AttributeError, TypeError):  # no mallopt (macOS, musl), or no CDLL(None) (Windows)
         return False
     # The mmap threshold first: setting either one stops glibc adapting them, so a refused
     # mmap threshold must leave the trim threshold alone (a fixed small mmap threshold is slower).

@@ -102,10 +102,10 @@ def busy_cores(window_s: float = BUSY_WINDOW_S) -> float:
         before = cpu_ticks(cpus, PROC_STAT.read_text())
         time.sleep(window_s)
         after = cpu_ticks(cpus, PROC_STAT.read_text())
+        total, idle = after[0] - before[0], after[1] - before[1]
     except (AttributeError, OSError, ValueError):  # not Linux, or no readable /proc
-        return min(float(cores), load_average())
-    total, idle = after[0] - before[0], after[1] - before[1]
-    if total <= 0:
+        total = idle = 0
+    if total <= 0:  # no reading, or no tick passed
         return min(float(cores), load_average())
     return cores * (1.0 - idle / total)
 

@@ -66,3 +66,25 @@ def test_compute_commands_keep_freed_memory_and_others_do_not(monkeypatch, capsy
 def test_turned_off_by_the_environment(monkeypatch):
     monkeypatch.setenv("HLTP_KEEP_FREED_MEMORY", "0")
     assert allocator.keep_freed_memory() is False
+
+
+def test_a_refused_mmap_threshold_leaves_the_trim_threshold_alone(monkeypatch):
+    calls = []
+
+    class Libc:
+        def __init__(self, accepts):
+            self.accepts = accepts
+
+        def mallopt(self, param, value):
+            calls.append(param)
+            return int(param in self.accepts)
+
+    monkeypatch.setattr(allocator.ctypes, "CDLL", lambda name: Libc(accepts={allocator.M_TRIM_THRESHOLD}))
+    assert allocator.keep_freed_memory() is False and calls == [allocator.M_MMAP_THRESHOLD]
+    calls.clear()
+    monkeypatch.setattr(allocator.ctypes, "CDLL",
+                        lambda name: Libc(accepts={allocator.M_MMAP_THRESHOLD, allocator.M_TRIM_THRESHOLD}))
+    assert allocator.keep_freed_memory() is True
+    assert calls == [allocator.M_MMAP_THRESHOLD, allocator.M_TRIM_THRESHOLD]
+    monkeypatch.setattr(allocator.ctypes, "CDLL", lambda name: object())  # a C library without mallopt
+    assert allocator.keep_freed_memory() is False
