@@ -39,11 +39,11 @@ import time
 from pathlib import Path
 
 from hltp.cli import main as hltp_main
-from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
+from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.io import atomic_write_json, atomic_write_text
-from hltp.plots import read_metrics_csv
-from hltp.precision import PRECISIONS
-from hltp.runs import TrainRequest, train
+from hltp.plots.figures import read_metrics_csv
+from hltp.runtime.precision import PRECISIONS
+from hltp.training.runs import TrainRequest, train
 
 REPO = Path(__file__).resolve().parents[1]
 EXCERPT = REPO.parent / "shared" / "data" / "ngsim-us101-excerpt" / "vehicles"

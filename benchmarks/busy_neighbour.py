@@ -3,7 +3,7 @@
 Times training steps (objective forward, backward, Adam step) of a model of the registry
 (default: the student, batch 64, synthetic batches) in a fresh process:
 
-1. alone, with the default ``--threads`` (:func:`hltp.threads.default_threads`);
+1. alone, with the default ``--threads`` (:func:`hltp.runtime.threads.default_threads`);
 2. beside a process that keeps 2 threads busy with matrix products, started
    ``--settle`` seconds earlier so that the 1-minute load average sees it: with the
    default ``--threads`` (which then leaves the busy cores to it) and with ``--threads``
@@ -27,8 +27,8 @@ import torch
 
 from hltp.data.synthetic import synthetic_batch
 from hltp.models.registry import MODEL_KINDS, build_model
-from hltp.objective_registry import build_objective
-from hltp.threads import apply_threads, available_cores, load_average
+from hltp.training.registry import build_objective
+from hltp.runtime.threads import apply_threads, available_cores, load_average
 
 
 def busy(threads: int) -> None:

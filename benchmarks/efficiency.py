@@ -33,10 +33,10 @@ import statistics
 import time
 from pathlib import Path
 
-from hltp.checkpoint import load_checkpoint
-from hltp.evaluate import EvalConfig, evaluate_run
+from hltp.training.checkpoint import load_checkpoint
+from hltp.evaluation.evaluate import EvalConfig, evaluate_run
 from hltp.io import atomic_write_json, atomic_write_text
-from hltp.runs import TrainRequest, train
+from hltp.training.runs import TrainRequest, train
 from hltp_export.latency import BenchConfig, benchmark
 from hltp_energy.report import EnergyConfig, estimate_energy
 from hltp_export.runs import load_run

@@ -9,7 +9,7 @@ Per model (registry defaults, random-but-valid batches from
   against a default-size (untrained) teacher run in eval mode inside it
   (its ``infer`` and ``latency`` are the student's); ``student-kdm-cached``
   the same step reading the teacher's outputs from a built teacher-output
-  cache (``hltp.teacher_cache``; the row look-up is timed with the step);
+  cache (``hltp.training.teacher_cache``; the row look-up is timed with the step);
 - ``infer``: samples/s of ``model(batch)`` in eval mode under ``inference_mode``
   (as ``hltp eval``) at ``--batch``;
 - ``latency``: milliseconds of one eval forward at batch 1.
@@ -50,13 +50,13 @@ from typing import Callable
 import numpy as np
 import torch
 
-from hltp.allocator import keep_freed_memory
+from hltp.runtime.allocator import keep_freed_memory
 from hltp.data.synthetic import MemorySampleSet, synthetic_batch
-from hltp.distributed import DistEnv
+from hltp.runtime.distributed import DistEnv
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
-from hltp.objective_registry import build_objective
-from hltp.precision import PRECISIONS, autocast
-from hltp.teacher_cache import taught_split
+from hltp.training.registry import build_objective
+from hltp.runtime.precision import PRECISIONS, autocast
+from hltp.training.teacher_cache import taught_split
 from hltp_energy.counts import count_operations
 
 KDM = "student-kdm"  # the student trained by distillation from a teacher
@@ -204,7 +204,7 @@ def main() -> int:
         torch.set_num_threads(args.threads)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}, "
-          f"freed memory kept for reuse: {'yes' if kept else 'no'} (hltp.allocator)")
+          f"freed memory kept for reuse: {'yes' if kept else 'no'} (hltp.runtime.allocator)")
     print(f"{'model':<23} {'train samples/s':>15} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
           f"   (batch {args.batch}, occupancy {args.occupancy}, median of {args.repeats}; wall (CPU))")
     results: dict[str, dict] = {}

@@ -18,8 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from hltp.data.simulate import SimulationConfig, simulate, total_steps
-from hltp.data.simulate_output import write_simulation
+from hltp.data.simulate.traffic import SimulationConfig, simulate, total_steps
+from hltp.data.simulate.output import write_simulation
 
 
 def _timed(fn):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from hltp.threads import add_threads_argument
+from hltp.runtime.threads import add_threads_argument
 
 # The exporter (torch, nir) is imported inside run(), not here, so that `hltp-export --help`
 # does not import torch.

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.threads import add_threads_argument, thread_info
+from hltp.runtime.threads import add_threads_argument, thread_info
 
 # The exporter (torch, onnx, onnxruntime) is imported inside run(), not here, so that
 # `hltp-export --help` does not import torch.

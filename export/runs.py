@@ -1,7 +1,7 @@
 """The trained model of a run folder, for deployment commands.
 
 A run folder is what ``hltp train --out RUN`` writes (see
-:mod:`hltp.checkpoint`); its checkpoint names the model kind and holds the
+:mod:`hltp.training.checkpoint`); its checkpoint names the model kind and holds the
 model config and weights, and the run config names the prepared dataset it
 was trained on, whose test split gives real samples for checks and counts.
 """
@@ -13,9 +13,9 @@ from pathlib import Path
 
 from torch import nn
 
-from hltp.checkpoint import checkpoint_path, load_model
+from hltp.training.checkpoint import checkpoint_path, load_model
 from hltp.models.summary import count_parameters
-from hltp.run_config import stored_path
+from hltp.training.run_config import stored_path
 
 
 @dataclass

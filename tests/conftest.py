@@ -24,6 +24,6 @@ def shared_data() -> Path:
 def no_load_warning(monkeypatch):
     """A busy test machine would add hltp's load-average warning to stderr, which many tests
     read line by line; tests of the warning set the load average themselves."""
-    import hltp.threads
+    import hltp.runtime.threads
 
-    monkeypatch.setattr(hltp.threads, "load_average", lambda: 0.0)
+    monkeypatch.setattr(hltp.runtime.threads, "load_average", lambda: 0.0)

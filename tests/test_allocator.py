@@ -1,4 +1,4 @@
-"""hltp.allocator: freed big buffers are reused instead of mapped afresh each time."""
+"""hltp.runtime.allocator: freed big buffers are reused instead of mapped afresh each time."""
 
 from __future__ import annotations
 
@@ -8,13 +8,14 @@ import sys
 
 import pytest
 
-from hltp import allocator, cli
+from hltp import cli
+from hltp.runtime import allocator
 
 # A child that allocates a 64 MB array and reports, from glibc's mallinfo2, how much of the
 # heap is mmapped while it lives and how much freed memory the heap holds after it is gone.
 CHILD = """
 import ctypes, numpy as np
-from hltp.allocator import keep_freed_memory
+from hltp.runtime.allocator import keep_freed_memory
 
 class Info(ctypes.Structure):
     _fields_ = [(name, ctypes.c_size_t) for name in

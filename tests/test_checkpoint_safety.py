@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,9 +11,9 @@ import torch
 
 import tiny_registry
 from hltp import cli
-from hltp import checkpoint as ck
+from hltp.training import checkpoint as ck
 from hltp.errors import UserError
-from hltp.runs import TrainRequest, train
+from hltp.training.runs import TrainRequest, train
 
 
 class _Payload:
@@ -75,3 +76,41 @@ def test_rng_state_is_plain_and_restores_every_generator():
     want = (random.random(), np.random.rand(), torch.rand(1).item())
     ck.set_rng_state(state)
     assert (random.random(), np.random.rand(), torch.rand(1).item()) == want
+
+
+FIXTURE_RUN = Path(__file__).parent / "fixtures" / "run_student_pre_relayout"
+
+
+def test_a_run_written_before_the_package_re_layout_still_loads_and_predicts_the_same():
+    """The fixture run was trained by the code before hltp's modules moved into sub-packages;
+    checkpoints hold no module paths, so it loads and gives the predictions it gave then."""
+    import json
+
+    from hltp.data.synthetic import synthetic_batch
+    from hltp.training.checkpoint import load_model
+
+    expected = json.loads((FIXTURE_RUN / "expected_prediction.json").read_text())
+    model, ckpt, _ = load_model(FIXTURE_RUN)
+    with torch.no_grad():
+        pred = model(synthetic_batch(4, seed=0))
+    assert ckpt["kind"] == "student"
+    torch.testing.assert_close(pred.most_likely(), torch.tensor(expected["most_likely"]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(pred.lat_prob, torch.tensor(expected["lat_prob"]), atol=1e-6, rtol=0)
+
+
+def test_a_checkpoint_pickle_names_no_module_of_the_project():
+    import pickletools
+    import zipfile
+
+    with zipfile.ZipFile(FIXTURE_RUN / "checkpoint.pt") as z:
+        pkl = z.read(next(n for n in z.namelist() if n.endswith("data.pkl")))
+    modules, last_strings = set(), []
+    for op, arg, _ in pickletools.genops(pkl):
+        if op.name == "GLOBAL":  # arg is "module name"
+            modules.add(arg.split(" ")[0])
+        elif op.name == "STACK_GLOBAL":  # the module and name were the last two strings pushed
+            modules.add(last_strings[-2])
+        elif isinstance(arg, str):
+            last_strings.append(arg)
+    assert modules and modules <= {"torch", "torch._utils", "collections", "builtins", "_codecs",
+                                   "numpy", "numpy.core.multiarray", "numpy._core.multiarray"}, modules

@@ -11,12 +11,12 @@ import torch
 
 import tiny_registry
 from hltp import cli
-from hltp.checkpoint import save_checkpoint
+from hltp.training.checkpoint import save_checkpoint
 from hltp.config import to_dict
 from hltp.models.registry import build_model, default_config
-from hltp.run_config import RunConfig
-from hltp import runs
-from hltp.runs import TrainRequest, prepare_trainer, train
+from hltp.training.run_config import RunConfig
+from hltp.training import runs
+from hltp.training.runs import TrainRequest, prepare_trainer, train
 from hltp_export.runs import load_run
 
 

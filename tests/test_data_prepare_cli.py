@@ -117,7 +117,7 @@ def test_simulated_highway_prepares_with_every_maneuver_class(tmp_path, capsys):
 def test_cli_prepare_help_explains_every_reader_flag(capsys):
     import dataclasses
 
-    from hltp.data.read_options import ReadOptions
+    from hltp.data.readers.options import ReadOptions
 
     with pytest.raises(SystemExit) as exit_info:
         hltp_main(["prepare", "--help"])

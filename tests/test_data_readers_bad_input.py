@@ -12,8 +12,8 @@ from data_fixtures import (
     write_ngsim_raw,
 )
 
-from hltp.data.read_options import ReadOptions
-from hltp.data.readers import read_inputs
+from hltp.data.readers.options import ReadOptions
+from hltp.data.readers.formats import read_inputs
 from hltp.errors import UserError
 
 

@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hltp.data.csv import parse_columns
-from hltp.data.read_options import ReadOptions
-from hltp.data.readers import read_inputs
+from hltp.data.readers.csv import parse_columns
+from hltp.data.readers.options import ReadOptions
+from hltp.data.readers.formats import read_inputs
 from hltp.data.schema import FT
 from hltp.errors import UserError
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from data_fixtures import published_set, write_highd, write_mat_v5, write_mat_v73
 
-from hltp.data.read_options import ReadOptions
-from hltp.data.readers import read_inputs
+from hltp.data.readers.options import ReadOptions
+from hltp.data.readers.formats import read_inputs
 from hltp.data.schema import FT
 from hltp.errors import UserError
 

@@ -3,9 +3,9 @@
 import numpy as np
 from data_fixtures import COL, ngsim_scene, write_mat_v5, write_ngsim_csv, write_ngsim_raw
 
-from hltp.data.ngsim import detect
-from hltp.data.read_options import ReadOptions
-from hltp.data.readers import read_inputs
+from hltp.data.readers.ngsim import detect
+from hltp.data.readers.options import ReadOptions
+from hltp.data.readers.formats import read_inputs
 from hltp.data.schema import FT, NGSIM_PERIOD_S
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from hltp.data.resample import resample_to_grid
 from hltp.data.schema import ReadReport, Tracks
-from hltp.data.validate import speed_from_positions
+from hltp.data.readers.validate import speed_from_positions
 
 
 def _tracks(vehicles, frames, rec=0, names=("r",)):

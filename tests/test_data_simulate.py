@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from hltp.cli import main
-from hltp.data.driver_models import idm_acceleration, idm_desired_gap, mobil_decision
-from hltp.data.read_options import ReadOptions
-from hltp.data.readers import read_inputs
+from hltp.data.simulate.drivers import idm_acceleration, idm_desired_gap, mobil_decision
+from hltp.data.readers.options import ReadOptions
+from hltp.data.readers.formats import read_inputs
 from hltp.data.schema import FT, NGSIM_RAW_COLUMNS
-from hltp.data.simulate import HighwaySimulator, SimulationConfig, lane_centre_m, simulate
-from hltp.data.simulate_output import ngsim_columns, simulate_to_folder
+from hltp.data.simulate.traffic import HighwaySimulator, SimulationConfig, lane_centre_m, simulate
+from hltp.data.simulate.output import ngsim_columns, simulate_to_folder
 from hltp.errors import UserError
 
 IDM = dict(v0=30.0, T=1.5, a_max=1.0, b=2.0, s0=2.0)
@@ -328,7 +328,7 @@ def test_driver_population_errors_are_one_line_user_errors(tmp_path, capsys, set
 # --- the lane view (leaders, gaps, lane changers in two lanes) -------------------------
 
 def _fleet(y, lane, lane_from, lc_time, lc_dur, length):
-    from hltp.data.simulate_lanes import Fleet
+    from hltp.data.simulate.lanes import Fleet
 
     n = len(y)
     ones = np.ones(n)
@@ -341,7 +341,7 @@ def _fleet(y, lane, lane_from, lc_time, lc_dur, length):
 
 
 def test_lane_view_leaders_gaps_and_a_lane_changer_seen_in_both_lanes():
-    from hltp.data.simulate_lanes import lane_view
+    from hltp.data.simulate.lanes import lane_view
 
     # 0: lane 1 at 0 m; 1: lane 1 at 50 m; 2: moving 2 -> 1 at 20 m, 1 s into a 4 s change
     # (first half: also in lane 2); 3: lane 2 at 80 m. Lengths 4, 5, 6, 7 m; ramp end in lane 3.

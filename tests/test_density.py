@@ -11,7 +11,7 @@ from hltp import losses
 from hltp.density import bivariate_log_prob
 from hltp.metrics import TrajectoryMetrics
 from hltp.models.output import Prediction
-from hltp.plots import mixture_density
+from hltp.plots.figures import mixture_density
 
 
 def test_plot_density_is_the_scipy_mixture_summed_over_steps():

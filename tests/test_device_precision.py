@@ -11,12 +11,12 @@ import tiny_registry
 from hltp import cli
 from hltp.data.synthetic import synthetic_batch
 from hltp.errors import UserError
-from hltp.evaluate import EvalConfig, evaluate, evaluate_model
+from hltp.evaluation.evaluate import EvalConfig, evaluate, evaluate_model
 from hltp.models.fusion import FusionConfig, FusionModule
 from hltp.models.registry import build_model, default_config
-from hltp.objective_registry import build_objective
-from hltp.precision import autocast
-from hltp.runs import TrainRequest, train
+from hltp.training.registry import build_objective
+from hltp.runtime.precision import autocast
+from hltp.training.runs import TrainRequest, train
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 BASE = dict(kind="teacher", data="memory", epochs=1, batch_size=16, overrides=["train.progress=false"])

@@ -12,9 +12,9 @@ import pytest
 import torch
 
 from hltp import losses
-from hltp.distill import KDMConfig, KDMDistiller, kdm_total
+from hltp.training.distill import KDMConfig, KDMDistiller, kdm_total
 from hltp.models.cslstm import CSLSTM, CSLSTMConfig
-from hltp.objectives import LossConfig
+from hltp.training.objectives import LossConfig
 from hltp.data.synthetic import synthetic_batch
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
@@ -89,7 +89,7 @@ def test_sigmas_in_the_optimizer_once_and_teacher_absent():
 
 
 def test_log_variances_train_at_their_own_learning_rate():
-    from hltp.train import param_groups
+    from hltp.training.trainer import param_groups
 
     obj = _pair(log_var_lr_scale=10.0)
     groups = param_groups(obj, 1e-3)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from hltp.checkpoint import save_checkpoint
+from hltp.training.checkpoint import save_checkpoint
 from hltp.cli import main
 from hltp.config import to_dict
 from hltp.models.decoder import DecoderConfig

@@ -9,7 +9,7 @@ from torch import nn
 
 from hltp.data.batch import TrajBatch
 from hltp.data.synthetic import MemorySampleSet, synthetic_batch
-from hltp.evaluate import build_report, evaluate, format_table, input_transform
+from hltp.evaluation.evaluate import build_report, evaluate, format_table, input_transform
 from hltp.models.constant_velocity import ConstantVelocity
 from hltp.models.output import Prediction
 

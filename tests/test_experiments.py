@@ -168,7 +168,7 @@ def test_efficiency_measures_every_variant_with_both_switches_pinned(tiny, capsy
 def test_a_killed_run_resumes_and_all_reuses_every_run(tiny, capsys, monkeypatch):
     from hltp.experiments.budget import BUDGETS
     from hltp.experiments.runner import Runner, RunSpec
-    from hltp.train import Trainer
+    from hltp.training.trainer import Trainer
 
     data, out = tiny
     logs: list[str] = []

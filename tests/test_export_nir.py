@@ -10,7 +10,7 @@ import pytest
 import torch
 
 import fasnn
-from hltp.checkpoint import save_checkpoint
+from hltp.training.checkpoint import save_checkpoint
 from hltp.config import to_dict
 from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig

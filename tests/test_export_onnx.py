@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from hltp.checkpoint import save_checkpoint
+from hltp.training.checkpoint import save_checkpoint
 from hltp.config import to_dict
 from hltp.models.decoder import DecoderConfig
 from hltp.models.registry import build_model, default_config

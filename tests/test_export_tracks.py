@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from hltp import cli
-from hltp.checkpoint import save_checkpoint
+from hltp.training.checkpoint import save_checkpoint
 from hltp.config import to_dict
 from hltp.data.dataset import open_prepared
 from hltp.data.grid import CELL_LENGTH_M

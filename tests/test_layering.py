@@ -76,31 +76,55 @@ def _cycle() -> list[str] | None:
     return None
 
 
-# The README's layer drawing, top to bottom: a module may import its own layer and
-# those below. A module belongs to the longest prefix that names it.
+# The layer drawing, top to bottom: a module may import its own layer and those below.
+# An entry names a package (a folder: everything in it, unless a longer entry names the
+# module) or one module. A new file takes its folder's layer; a module of no entry, such as
+# a new top-level module of hltp, fails loudly instead of landing in the base layer.
 LAYERS = [
     ["hltp.cli", "hltp_export.cli", "hltp_export.cli_onnx", "hltp_export.cli_nir"],
-    ["hltp.experiments", "hltp.demo", "hltp.demo_config", "hltp.demo_steps", "hltp.plot_runs", "hltp.predict"],
+    ["hltp.experiments", "hltp.demo", "hltp.plots.runs"],
     ["hltp_export", "hltp_energy"],
-    ["hltp.runs"],
-    ["hltp.train", "hltp.evaluate"],
-    ["hltp.checkpoint"],
-    ["hltp.objectives", "hltp.distill", "hltp.objective_registry", "hltp.teacher_cache"],
+    ["hltp.training.runs"],
+    ["hltp.training.trainer", "hltp.evaluation"],
+    ["hltp.training.checkpoint"],
+    ["hltp.training"],
     ["hltp.losses", "hltp.metrics", "hltp.density", "hltp.plots"],
     ["hltp.models"],
     ["fasnn"],
     ["hltp.data"],
     ["hltp.data.batch"],
-    ["hltp", "hltp.errors", "hltp.io", "hltp.config", "hltp.run_config", "hltp.distributed",
-     "hltp.threads", "hltp.precision", "hltp.progress"],
+    ["hltp", "hltp.errors", "hltp.io", "hltp.config", "hltp.training.run_config", "hltp.runtime"],
 ]
+PACKAGE_NAMES = {name for name, path in {_module_name(p): p for folder in PACKAGES
+                                         for p in (ROOT / folder).rglob("__init__.py")}.items()}
+
+
+def _covers(entry: str, module: str) -> bool:
+    """A package entry covers its folder; the top-level ``hltp`` names its ``__init__`` only."""
+    if module == entry:
+        return True
+    return entry in PACKAGE_NAMES and entry != "hltp" and module.startswith(entry + ".")
 
 
 def _layer(module: str) -> int:
-    found = [(len(p), i) for i, row in enumerate(LAYERS) for p in row
-             if module == p or module.startswith(p + ".")]
-    assert found, f"{module} is in no layer of LAYERS: add it where it belongs"
+    found = [(len(p), i) for i, row in enumerate(LAYERS) for p in row if _covers(p, module)]
+    assert found, f"{module} is in no layer of LAYERS: put it in a sub-package or add it where it belongs"
     return max(found)[1]
+
+
+def test_every_module_has_a_layer():
+    assert [m for m in GRAPH if not any(_covers(p, m) for row in LAYERS for p in row)] == []
+
+
+def test_a_new_top_level_module_has_no_layer():
+    with pytest.raises(AssertionError, match="in no layer"):
+        _layer("hltp.new_module")
+    assert _layer("hltp.training.new_module") == _layer("hltp.training.objectives")
+
+
+def test_hltp_keeps_only_base_and_math_modules_at_its_top():
+    top = sorted(p.stem for p in (ROOT / "hltp").glob("*.py") if p.stem != "__init__")
+    assert top == ["config", "density", "errors", "io", "losses", "metrics"]
 
 
 def test_every_import_goes_down_or_across():
@@ -114,8 +138,8 @@ def test_no_import_circle():
     assert _cycle() is None, " -> ".join(_cycle() or [])
 
 
-@pytest.mark.parametrize("forbidden", ["hltp.objectives", "hltp.distill", "hltp.objective_registry",
-                                       "hltp.train", "hltp.runs", "hltp.cli", "hltp.checkpoint"])
+@pytest.mark.parametrize("forbidden", ["hltp.training", "hltp.evaluation", "hltp.cli", "hltp.demo",
+                                       "hltp.experiments"])
 def test_models_import_no_training_code(forbidden):
     offenders = {m: sorted(d for d in deps if d == forbidden or d.startswith(forbidden + "."))
                  for m, deps in GRAPH.items() if m.startswith("hltp.models")}
@@ -137,8 +161,8 @@ def test_energy_counter_imports_nothing_of_the_application():
 
 
 def test_the_graph_sees_lazy_imports():
-    # hltp.cli.train imports hltp.runs inside run(): the graph must still see it.
-    assert "hltp.runs" in GRAPH["hltp.cli.train"]
+    # hltp.cli.train imports hltp.training.runs inside run(): the graph must still see it.
+    assert "hltp.training.runs" in GRAPH["hltp.cli.train"]
 
 
 def test_help_imports_neither_torch_nor_pandas():

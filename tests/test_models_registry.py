@@ -6,16 +6,17 @@ import numpy as np
 import pytest
 import torch
 
-from hltp import losses, objective_registry
-from hltp.checkpoint import rebuild_model
+from hltp import losses
+from hltp.training import registry as objective_registry
+from hltp.training.checkpoint import rebuild_model
 from hltp.cli import main
 from hltp.config import from_dict, to_dict
 from hltp.data.dataset import open_prepared
-from hltp.distill import KDMDistiller
+from hltp.training.distill import KDMDistiller
 from hltp.errors import UserError
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
-from hltp.objective_registry import build_objective
-from hltp.objectives import SupervisedObjective
+from hltp.training.registry import build_objective
+from hltp.training.objectives import SupervisedObjective
 from hltp.data.synthetic import synthetic_batch
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 

@@ -59,17 +59,25 @@ def test_fasnn_wheel_contains_only_fasnn(tmp_path: Path) -> None:
     assert requires == ["numpy", "snntorch", "torch"]
 
 
-def test_every_application_package_is_in_the_wheel() -> None:
-    # A package folder missing from [tool.setuptools] packages works in an editable install
-    # and is absent from the wheel (hltp.experiments once was: `hltp demo` failed there).
-    import tomllib
-
-    setup = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
-    folders = {name: Path(folder) for name, folder in setup["package-dir"].items()}
-    folders.setdefault("hltp", Path("hltp"))
+@pytest.mark.slow
+def test_every_application_package_is_in_the_wheel(tmp_path: Path) -> None:
+    # A package folder missing from the package list works in an editable install and is
+    # absent from the wheel (hltp.experiments once was: `hltp demo` failed there). setup.py
+    # finds the packages; the built wheel must hold every folder with an __init__.py.
+    pytest.importorskip("setuptools")
+    source = tmp_path / "src"
+    for name in ("hltp", "export", "energy"):
+        shutil.copytree(REPO / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "setup.py", "README.md"):
+        shutil.copy(REPO / name, source / name)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "-q", "-w", str(tmp_path / "dist"), str(source)], check=True)
+    (wheel,) = (tmp_path / "dist").glob("hltp-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        in_wheel = {str(Path(n).parent).replace("/", ".") for n in z.namelist() if n.endswith("/__init__.py")}
     on_disk = set()
-    for top, folder in folders.items():
+    for top, folder in {"hltp": "hltp", "hltp_export": "export", "hltp_energy": "energy"}.items():
         for init in (REPO / folder).rglob("__init__.py"):
-            rel = init.parent.relative_to(REPO / folder)
-            on_disk.add(".".join([top, *rel.parts]))
-    assert on_disk == set(setup["packages"])
+            on_disk.add(".".join([top, *init.parent.relative_to(REPO / folder).parts]))
+    assert {"hltp.training", "hltp.data.readers", "hltp_export"} <= on_disk
+    assert in_wheel == on_disk

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hltp.plots import _loss_scale, _pyplot, save_figure
+from hltp.plots.figures import _loss_scale, _pyplot, save_figure
 
 
 def test_failed_save_keeps_the_old_figure(tmp_path):

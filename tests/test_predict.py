@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from hltp import cli
-from hltp.checkpoint import save_checkpoint
+from hltp.training.checkpoint import save_checkpoint
 from hltp.config import to_dict
 from hltp.data.dataset import open_prepared
 from hltp.models.decoder import DecoderConfig

@@ -7,7 +7,7 @@ import io
 import pytest
 
 from hltp import cli
-from hltp.progress import LineBar, progress
+from hltp.runtime.progress import LineBar, progress
 from hltp_export.cli import main as export_main
 
 

@@ -15,15 +15,15 @@ import pytest
 import torch
 
 import tiny_registry
-from hltp import teacher_cache as tc
-from hltp.checkpoint import load_checkpoint
-from hltp.distill import KDMConfig, KDMDistiller
-from hltp.distributed import DistEnv
+from hltp.training import teacher_cache as tc
+from hltp.training.checkpoint import load_checkpoint
+from hltp.training.distill import KDMConfig, KDMDistiller
+from hltp.runtime.distributed import DistEnv
 from hltp.models.student import Student, StudentConfig
 from hltp.models.teacher import Teacher, TeacherConfig
 from hltp.config import from_dict
-from hltp.objectives import LossConfig
-from hltp.runs import TrainRequest, train
+from hltp.training.objectives import LossConfig
+from hltp.training.runs import TrainRequest, train
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 TESTS = Path(__file__).resolve().parent
@@ -253,7 +253,7 @@ def test_two_ddp_ranks_share_rank0s_cache_and_equal_one_process(tmp_path, teache
         sys.path.insert(0, {str(TESTS)!r})
         import torch
         import tiny_registry
-        from hltp.runs import TrainRequest, train
+        from hltp.training.runs import TrainRequest, train
         history = train(TrainRequest(kind="student", data="memory", out={str(out)!r},
                                      teacher={str(teacher_run)!r}, epochs=2, batch_size=16, seed=2,
                                      overrides={overrides!r}),

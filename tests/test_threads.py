@@ -9,8 +9,9 @@ import pytest
 import torch
 
 import tiny_registry
-from hltp import cli, threads
-from hltp.runs import TrainRequest, train
+from hltp import cli
+from hltp.runtime import threads
+from hltp.training.runs import TrainRequest, train
 from hltp_export import cli as export_cli
 
 
@@ -133,7 +134,7 @@ def test_run_config_records_the_threads_it_trained_with(tmp_path):
     # A resume records this machine's threads, not the saved run's.
     train(TrainRequest(out=str(tmp_path / "a"), resume=True, epochs=2, threads=2, kind="teacher",
                        data="memory"), registry=tiny_registry, data=tiny_registry.MemoryData())
-    from hltp.checkpoint import load_checkpoint
+    from hltp.training.checkpoint import load_checkpoint
 
     assert load_checkpoint(tmp_path / "a")["config"]["train"]["threads"] == 2
 

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 import tiny_registry
-from hltp.runs import TrainRequest, train
+from hltp.training.runs import TrainRequest, train
 
 TESTS = Path(__file__).resolve().parent
 OVERRIDES = ["train.progress=false", "model.dropout=0.0"]
@@ -27,8 +27,8 @@ def test_two_process_ddp_equals_single_process(tmp_path):
         sys.path.insert(0, {str(TESTS)!r})
         import torch
         import tiny_registry
-        from hltp.distributed import shutdown
-        from hltp.runs import TrainRequest, prepare_trainer
+        from hltp.runtime.distributed import shutdown
+        from hltp.training.runs import TrainRequest, prepare_trainer
         trainer, env = prepare_trainer(
             TrainRequest(kind="teacher", data="memory", out={str(out)!r}, epochs=2, batch_size=16,
                          seed=3, overrides={OVERRIDES!r}),
@@ -73,7 +73,7 @@ def test_ranks_leave_the_group_together_after_a_clean_run(tmp_path):
     script = tmp_path / "leave_child.py"
     script.write_text(textwrap.dedent(f"""
         import time
-        from hltp.distributed import init_distributed, shutdown
+        from hltp.runtime.distributed import init_distributed, shutdown
         env = init_distributed("cpu")
         if env.rank == 0:
             time.sleep(1.0)

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from hltp import cli
-from hltp.checkpoint import save_checkpoint
+from hltp.training.checkpoint import save_checkpoint
 
 TINY_CSLSTM = ["--set", "model.encoder_size=8", "--set", "model.decoder_size=8",
                "--set", "model.input_embedding_size=4", "--set", "model.dyn_embedding_size=4",

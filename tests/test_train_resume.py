@@ -14,9 +14,9 @@ import pytest
 import torch
 
 import tiny_registry
-from hltp.checkpoint import load_checkpoint
+from hltp.training.checkpoint import load_checkpoint
 from hltp.errors import UserError
-from hltp.runs import TrainRequest, train
+from hltp.training.runs import TrainRequest, train
 
 TESTS = Path(__file__).resolve().parent
 OVERRIDES = ["train.checkpoint_every_steps=2", "train.progress=false"]
@@ -44,7 +44,7 @@ def test_sigkill_mid_epoch_then_resume_matches_uninterrupted(tmp_path):
         import sys
         sys.path.insert(0, {str(TESTS)!r})
         import tiny_registry
-        from hltp.runs import TrainRequest, train
+        from hltp.training.runs import TrainRequest, train
         train(TrainRequest(kind="teacher", data="memory", out={str(killed)!r}, epochs=3,
                            batch_size=16, seed=5,
                            overrides={OVERRIDES + ["objective.sleep_s=0.08"]!r}),

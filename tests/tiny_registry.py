@@ -15,7 +15,7 @@ from torch import nn
 
 from hltp.data.synthetic import MemorySampleSet, synthetic_batch
 from hltp.models.output import Prediction
-from hltp.objectives import LossOutput
+from hltp.training.objectives import LossOutput
 
 MODEL_KINDS = ("teacher", "student")
 

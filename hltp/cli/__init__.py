@@ -12,9 +12,9 @@ import importlib
 import os
 import sys
 
-from hltp.allocator import keep_freed_memory
+from hltp.runtime.allocator import keep_freed_memory
 from hltp.errors import UserError
-from hltp.threads import apply_threads_argument
+from hltp.runtime.threads import apply_threads_argument
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
 COMMANDS: tuple[str, ...] = ("simulate", "prepare", "train", "eval", "demo", "experiment", "plot", "predict",
@@ -50,7 +50,7 @@ def run_command(func, args: argparse.Namespace, prog: str) -> int:
     """Call ``func(args)``; a :class:`UserError` becomes one line and exit code 2.
 
     A command with ``--threads`` (a compute command) gets its threads applied first
-    (:mod:`hltp.threads`) and keeps freed memory for reuse (:mod:`hltp.allocator`).
+    (:mod:`hltp.runtime.threads`) and keeps freed memory for reuse (:mod:`hltp.runtime.allocator`).
     """
     try:
         if hasattr(args, "threads"):

@@ -6,7 +6,7 @@ import argparse
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.threads import add_threads_argument
+from hltp.runtime.threads import add_threads_argument
 
 # The exporter and timing stack (torch, onnxruntime) is imported inside bench_config() and
 # run(), not here, so that `hltp --help` does not import torch.

@@ -35,7 +35,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.checkpoint import convert_checkpoint
+    from hltp.training.checkpoint import convert_checkpoint
 
     if not args.trust_checkpoint:
         raise UserError("converting unpickles the checkpoint fully, which runs any code it carries; "

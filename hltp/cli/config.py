@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.config import to_dict, to_toml
-from hltp.run_config import SECTIONS, resolve_run
+from hltp.training.run_config import SECTIONS, resolve_run
 
 # The model and objective registries (torch) are imported inside run(), not here, so that
 # `hltp --help` does not import torch.
@@ -32,7 +32,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.runs import DEFAULT_REGISTRY
+    from hltp.training.runs import DEFAULT_REGISTRY
 
     configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides)
     tables = {name: to_dict(cfg) for name, cfg in zip(SECTIONS, configs)}

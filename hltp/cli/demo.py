@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import time
 
-from hltp.demo_config import DemoConfig
-from hltp.threads import add_threads_argument
+from hltp.demo.options import DemoConfig
+from hltp.runtime.threads import add_threads_argument
 
 # The pipeline (torch) is imported inside run(), not here, so that `hltp --help` does not
-# import torch; the defaults shown come from the light hltp.demo_config.
+# import torch; the defaults shown come from the light hltp.demo.options.
 
 
 def register(subparsers) -> None:
@@ -42,8 +42,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.demo import run_demo
-    from hltp.evaluate import format_table
+    from hltp.demo.pipeline import run_demo
+    from hltp.evaluation.evaluate import format_table
 
     start = time.perf_counter()
     cfg = DemoConfig(minutes=args.minutes, epochs=args.epochs, cslstm_epochs=args.cslstm_epochs, seed=args.seed,

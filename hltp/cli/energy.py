@@ -7,7 +7,7 @@ import argparse
 from hltp.cli.bench import add_bench_arguments, bench_config
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.threads import thread_info
+from hltp.runtime.threads import thread_info
 from hltp_energy.presets import PRESETS, get_preset
 
 # The counting, exporter and timing stack (torch) is imported inside run(), not here, so

@@ -6,8 +6,8 @@ import argparse
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.precision import PRECISIONS
-from hltp.threads import add_threads_argument, thread_info
+from hltp.runtime.precision import PRECISIONS
+from hltp.runtime.threads import add_threads_argument, thread_info
 
 # The evaluation stack (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.
@@ -47,8 +47,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.distributed import resolve_device
-    from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run, format_table
+    from hltp.runtime.distributed import resolve_device
+    from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run, format_table
 
     if (args.run is None) == (args.baseline is None):
         raise UserError("give either a RUN folder or --baseline cv")

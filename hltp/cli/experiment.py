@@ -8,7 +8,7 @@ import time
 from hltp.errors import UserError
 from hltp.experiments import EXPERIMENTS
 from hltp.experiments.budget import BUDGETS, get_budget
-from hltp.threads import add_threads_argument
+from hltp.runtime.threads import add_threads_argument
 
 # The experiment runner (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
-from hltp.run_config import resolve_section
+from hltp.training.run_config import resolve_section
 
 # The model registry (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
-from hltp.threads import add_threads_argument
+from hltp.runtime.threads import add_threads_argument
 
 # The plotting stack (torch, matplotlib) is imported inside run(), not here, so that
 # `hltp --help` does not import torch.
@@ -39,7 +39,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.plot_runs import PlotConfig, plot_runs
+    from hltp.plots.runs import PlotConfig, plot_runs
 
     if args.samples < 1 or args.eval_samples < 0:
         raise UserError("--samples must be at least 1 and --eval-samples at least 0")

@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 
 from hltp.errors import UserError
-from hltp.progress import progress
-from hltp.run_config import check_data_fits
-from hltp.threads import add_threads_argument
+from hltp.runtime.progress import progress
+from hltp.training.run_config import check_data_fits
+from hltp.runtime.threads import add_threads_argument
 
 # The model and data stack (torch, pandas) is imported inside run(), not here, so that
 # `hltp --help` does not import torch.
@@ -42,10 +42,10 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.checkpoint import load_model
+    from hltp.training.checkpoint import load_model
     from hltp.data.loader import subsample
-    from hltp.evaluate import open_split
-    from hltp.predict import SUFFIXES, predict_table, write_table
+    from hltp.evaluation.evaluate import open_split
+    from hltp.evaluation.predict import SUFFIXES, predict_table, write_table
 
     if Path(args.out).suffix not in SUFFIXES:
         raise UserError(f"--out {args.out}: expected a .parquet or .csv file")

@@ -9,14 +9,14 @@ import typing
 
 from hltp.config import read_toml, resolve
 from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
-from hltp.data.read_options import ReadOptions
+from hltp.data.readers.options import ReadOptions
 from hltp.data.splits import parse_splits
 from hltp.errors import UserError
-from hltp.threads import add_threads_argument
+from hltp.runtime.threads import add_threads_argument
 
 # The preparation pipeline (torch; pandas for the readers) is imported inside build_config()
 # and run(), not here, so that `hltp --help` does not import torch; the reading flags come
-# from the light hltp.data.read_options.
+# from the light hltp.data.readers.options.
 
 # ReadOptions fields that become flags of their own name (progress has --progress).
 _READ_FLAG_SKIP = {"progress"}
@@ -24,7 +24,7 @@ _READ_FLAG_SKIP = {"progress"}
 
 def _read_option_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``ReadOptions`` field, so every reader option is reachable."""
-    group = parser.add_argument_group("reading the inputs (hltp.data.read_options.ReadOptions)")
+    group = parser.add_argument_group("reading the inputs (hltp.data.readers.options.ReadOptions)")
     hints = typing.get_type_hints(ReadOptions)
     for f in dataclasses.fields(ReadOptions):
         if f.name in _READ_FLAG_SKIP:

@@ -6,8 +6,8 @@ import argparse
 import time
 
 from hltp.config import read_toml, resolve
-from hltp.data.simulate_config import SimulationConfig
-from hltp.threads import add_threads_argument
+from hltp.data.simulate.config import SimulationConfig
+from hltp.runtime.threads import add_threads_argument
 
 # The simulator and its writer (torch, through hltp.data.schema) are imported inside run(),
 # not here, so that `hltp --help` does not import torch.
@@ -45,7 +45,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.data.simulate_output import simulate_to_folder
+    from hltp.data.simulate.output import simulate_to_folder
 
     cfg = resolve(SimulationConfig(), table=read_toml(args.config) if args.config else None, overrides=args.set,
                   flags={k: getattr(args, k) for k in ("minutes", "lanes", "seed", "name", "ramp")})

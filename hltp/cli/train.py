@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
-from hltp.precision import PRECISIONS
-from hltp.threads import add_threads_argument
+from hltp.runtime.precision import PRECISIONS
+from hltp.runtime.threads import add_threads_argument
 
 # The training stack (torch) is imported inside run(), not here, so that `hltp --help` does
 # not import torch.
@@ -51,7 +51,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp.runs import TrainRequest, train
+    from hltp.training.runs import TrainRequest, train
 
     history = train(TrainRequest(
         kind=args.kind, data=args.data, out=args.out, teacher=args.teacher, alone=args.no_teacher,

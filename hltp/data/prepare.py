@@ -2,7 +2,7 @@
 
 Pipeline (each rule documented in its module):
 
-1. read the inputs with ``hltp.data.readers.read_inputs`` (B1's readers);
+1. read the inputs with ``hltp.data.readers.formats.read_inputs`` (B1's readers);
 2. cut tracks into segments of consecutive frames (``samples``);
 3. pick the sample rows: full 3 s history, full 5 s future by default
    (``samples``); or, for a published CS-LSTM/STDAN set, exactly its ``traj``
@@ -34,8 +34,8 @@ from hltp.data.cache import (CACHE_FORMAT, MANIFEST, atomic_directory, cache_key
                              check_destination, describe_inputs, read_manifest)
 from hltp.data.grid import EMPTY, LaneIndex, row_dtype
 from hltp.data.maneuvers import LAT_NAMES, LON_NAMES, ManeuverConfig, lateral_labels, longitudinal_labels
-from hltp.data.read_options import ReadOptions
-from hltp.data.readers import FORMATS, expand_inputs, read_inputs
+from hltp.data.readers.options import ReadOptions
+from hltp.data.readers.formats import FORMATS, expand_inputs, read_inputs
 from hltp.data.samples import (SampleConfig, future_available, has_full_history, lookup_rows,
                                sample_rows, segment_bounds)
 from hltp.data.scene import VisualPoolingConfig, fill_acceleration, headings
@@ -43,7 +43,7 @@ from hltp.data.schema import FRAME_PERIOD_S, PresetSamples, ReadReport, Tracks
 from hltp.data.splits import SPLIT_NAMES, SplitConfig, assign_splits
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.progress import progress as progress_bar
+from hltp.runtime.progress import progress as progress_bar
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """The canonical track schema, and every raw column, unit and frame period, named once.
 
-Readers (``hltp.data.ngsim``, ``highd``, ``mat``, ``csv``) rename and convert at
+Readers (``hltp.data.readers.ngsim``, ``highd``, ``mat``, ``csv``) rename and convert at
 the edge; everything downstream sees only :class:`Tracks`:
 
 * one row per vehicle per 10 Hz frame (:data:`FRAME_PERIOD_S`), sorted by

@@ -16,7 +16,7 @@ from hltp.experiments.report import (
     RMSE_COLUMNS, ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus)
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
-from hltp.plots import plot_rmse_horizons
+from hltp.plots.figures import plot_rmse_horizons
 
 TITLE = "Ablation A-F (the paper's Tables (1) and (2)): RMSE (m) per horizon"
 COMPONENT = {"A": "visual pooling", "B": "spatial encoder", "C": "fusion module", "D": "FA-SNN",

@@ -5,7 +5,7 @@
 - ``cpu``: ``hltp experiment all`` within an hour on 2 CPU cores: the paper's model
   sizes on a seeded subset of 16,000 training samples for 2 epochs, two seeds (26 runs;
   about 40 min by the README's measured training throughputs: an estimate).
-- ``paper``: the paper's recipe (:class:`hltp.run_config.TrainConfig` defaults: Adam,
+- ``paper``: the paper's recipe (:class:`hltp.training.run_config.TrainConfig` defaults: Adam,
   cosine 1e-3 -> 1e-5, batch 256, all samples), three seeds, every test sample.
 
 >>> BUDGETS["tiny"].train_overrides("teacher")[:2]
@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hltp.errors import UserError
-from hltp.run_config import TrainConfig
+from hltp.training.run_config import TrainConfig
 
 _PAPER = TrainConfig()
 

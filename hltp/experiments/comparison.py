@@ -14,7 +14,7 @@ from hltp.experiments.report import (
     RMSE_COLUMNS, ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus)
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
-from hltp.plots import plot_rmse_horizons
+from hltp.plots.figures import plot_rmse_horizons
 
 TITLE = "Comparison (the paper's Table 1): RMSE (m) at 1-5 s"
 # label, how it is scored, name in the paper

@@ -16,7 +16,7 @@ from hltp.experiments.measure import latency_ms, measure_run
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner, RunSpec
 from hltp.experiments.stats import cell
-from hltp.plots import plot_cost_accuracy
+from hltp.plots.figures import plot_cost_accuracy
 
 TITLE = "Complexity (the paper's complexity table) plus energy and latency"
 ROWS = (("CS-LSTM", specs.CSLSTM, "CS-LSTM"),

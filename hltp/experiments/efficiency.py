@@ -15,7 +15,7 @@ from hltp.experiments.complexity import COST_HEAD, cost_cells, cost_columns, mea
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner, RunSpec
 from hltp.experiments.stats import cell
-from hltp.plots import plot_rmse_horizons
+from hltp.plots.figures import plot_rmse_horizons
 
 TITLE = "Efficiency: the student's decoder and readout variants"
 # label -> the --set items of the variant (the first row is the paper's student); every variant pins both switches, so the table means the same whatever the defaults are.

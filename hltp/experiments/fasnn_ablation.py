@@ -12,7 +12,7 @@ from hltp.experiments import paper, specs
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
-from hltp.plots import plot_rmse_horizons
+from hltp.plots.figures import plot_rmse_horizons
 
 TITLE = "FA-SNN ablation (the paper's Table 'fa-snn')"
 

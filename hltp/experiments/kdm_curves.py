@@ -13,7 +13,7 @@ from hltp.experiments import paper, specs
 from hltp.experiments.report import ExperimentResult, Table, spread_legend
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell, mean_std
-from hltp.plots import KDM_WEIGHTS, MAN_COLUMNS, TRAJ_COLUMNS, plot_kdm_curves, read_metrics_csv
+from hltp.plots.figures import KDM_WEIGHTS, MAN_COLUMNS, TRAJ_COLUMNS, plot_kdm_curves, read_metrics_csv
 
 TITLE = "KDM curves (the paper's Figure 'fig:kdm'): losses and learned weights per epoch"
 RUNS = {"teacher": specs.TEACHER, "student alone (no KDM)": specs.STUDENT_ALONE, "student with KDM": specs.STUDENT}

@@ -13,7 +13,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from hltp import checkpoint as ck
+from hltp.training import checkpoint as ck
 from hltp.experiments.budget import MeasureConfig
 from hltp.io import atomic_write_json
 from hltp_export.latency import BenchConfig, benchmark

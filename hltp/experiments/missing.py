@@ -15,7 +15,7 @@ from hltp.experiments import paper, specs
 from hltp.experiments.report import ExperimentResult, Table, delta_cell, paper_cell, seed_columns, spread_legend, versus
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
-from hltp.plots import plot_missing_curve
+from hltp.plots.figures import plot_missing_curve
 
 TITLE = "Missing data (the paper's Table 'missing-data'): RMSE (m) with t_m s of history interpolated"
 T_MS = (0.0, *MISSING_SECONDS)

@@ -21,12 +21,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from hltp import checkpoint as ck
+from hltp.training import checkpoint as ck
 from hltp.errors import UserError
-from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
+from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import Budget
 from hltp.io import atomic_write_json
-from hltp.runs import TrainRequest, open_data, train
+from hltp.training.runs import TrainRequest, open_data, train
 
 
 STATUS_VERB = {"trained": "training", "resumed": "resuming", "done": "done, reusing"}

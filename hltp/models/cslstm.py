@@ -12,7 +12,7 @@ Differences from the published code, none of which change the parameter count:
 mode) and training uses :meth:`CSLSTM.forward_maneuver`, the ground-truth
 maneuver only (its train mode); the exponentiated output is the standard
 deviation itself (the original treats it as the inverse); and the loss
-(:mod:`hltp.objectives`) is the exact bivariate NLL, where the original's
+(:mod:`hltp.training.objectives`) is the exact bivariate NLL, where the original's
 ``maskedNLL`` drops the 1/2 on the quadratic term and the log(2 pi). The
 original's maneuver loss is ``BCELoss`` on the softmax outputs
 (``LossConfig.maneuver_loss = "bce"``); the registry's CS-LSTM default is

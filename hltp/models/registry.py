@@ -2,8 +2,8 @@
 
 ``kind`` is one of :data:`MODEL_KINDS`. A checkpoint stores ``kind``,
 ``hltp.config.to_dict(model_config)`` and ``model.state_dict()``;
-:func:`hltp.checkpoint.rebuild_model` turns these back into the same model.
-Training objectives live above the models, in :mod:`hltp.objective_registry`.
+:func:`hltp.training.checkpoint.rebuild_model` turns these back into the same model.
+Training objectives live above the models, in :mod:`hltp.training.registry`.
 
 >>> from hltp.config import from_dict, to_dict
 >>> cfg = default_config("cslstm")

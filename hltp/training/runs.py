@@ -4,7 +4,7 @@
 ``default_config(kind)``, ``default_objective_config(kind)``,
 ``build_model(kind, cfg)`` and ``build_objective(kind, model, cfg, teacher=None)`` (by default
 :data:`DEFAULT_REGISTRY`: the models of :mod:`hltp.models.registry` with the
-objectives of :mod:`hltp.objective_registry`); ``data`` anything with
+objectives of :mod:`hltp.training.registry`); ``data`` anything with
 ``.manifest`` and ``.split(name)`` (by default :func:`hltp.data.dataset.open_prepared`).
 """
 
@@ -18,18 +18,18 @@ from typing import Any
 import torch
 from torch import nn
 
-from hltp import checkpoint as ck
-from hltp import objective_registry
+from hltp.training import checkpoint as ck
+from hltp.training import registry as objective_registry
 from hltp.config import Overrides, from_dict, to_dict
 from hltp.data.dataset import open_prepared
-from hltp.distributed import DistEnv, init_distributed, shutdown
+from hltp.runtime.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
-from hltp.precision import check_precision
-from hltp.run_config import RunConfig, check_data_fits, resolve_run, run_relative, stored_path
-from hltp.teacher_cache import taught_split, teacher_hash
+from hltp.runtime.precision import check_precision
+from hltp.training.run_config import RunConfig, check_data_fits, resolve_run, run_relative, stored_path
+from hltp.training.teacher_cache import taught_split, teacher_hash
 from hltp.models import registry as model_registry
-from hltp.threads import apply_threads
-from hltp.train import Trainer, split_indices
+from hltp.runtime.threads import apply_threads
+from hltp.training.trainer import Trainer, split_indices
 
 
 DEFAULT_REGISTRY = SimpleNamespace(
@@ -64,8 +64,8 @@ class TrainRequest:
     device: str | None = None
     resume: bool = False
     progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
-    threads: int | None = None  # torch threads (hltp.threads.apply_threads); None: as they are
-    precision: str | None = None  # fp32 or bf16 (hltp.precision)
+    threads: int | None = None  # torch threads (hltp.runtime.threads.apply_threads); None: as they are
+    precision: str | None = None  # fp32 or bf16 (hltp.runtime.precision)
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -81,7 +81,7 @@ def _check_out_dir(out: Path, resume: bool) -> None:
 @dataclass
 class _Teacher:
     model: nn.Module
-    sha: str  # hltp.teacher_cache.teacher_hash of its weights and model config
+    sha: str  # hltp.training.teacher_cache.teacher_hash of its weights and model config
 
 
 def _build_objective(registry, kind: str, objective_cfg, model: nn.Module, teacher_run: str | None,
@@ -125,7 +125,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     """``(Trainer, env)`` ready to ``fit()``; validates every input before writing anything.
 
     A KDM student reads its teacher's outputs from a cache (``objective.kdm.teacher_cache``,
-    :mod:`hltp.teacher_cache`), built here on the first start and reused on ``--resume``.
+    :mod:`hltp.training.teacher_cache`), built here on the first start and reused on ``--resume``.
     """
     registry = registry or DEFAULT_REGISTRY
     if req.kind not in registry.MODEL_KINDS:

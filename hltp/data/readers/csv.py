@@ -37,8 +37,8 @@ import pandas as pd
 from hltp.data.resample import resample_to_grid, vehicle_groups
 from hltp.data.schema import (FRAME_PERIOD_S, FT, MS, PERIOD_START_GAP_S, UNKNOWN_INT, ReadReport,
                               Tracks)
-from hltp.data.tables import check_numeric, read_text_table
-from hltp.data.validate import finish_tracks
+from hltp.data.readers.tables import check_numeric, read_text_table
+from hltp.data.readers.validate import finish_tracks
 from hltp.errors import UserError
 
 # mapping key -> canonical column

@@ -8,7 +8,7 @@ obstacle, so ramp drivers must merge left before it, stopping if no gap opens.
 Vehicles enter each lane at the upstream end (Bernoulli arrivals at a
 demand that swells and ebbs over ``demand_period_s``) and leave downstream.
 
-Drivers (see :mod:`hltp.data.driver_models`). Longitudinal control is IDM;
+Drivers (see :mod:`hltp.data.simulate.drivers`). Longitudinal control is IDM;
 lane choice is MOBIL with per-driver politeness, a small keep-right bias and a
 strong bias off the acceleration lane; rightmost-lane drivers yield to ramp
 drivers near the lane end when that needs only mild braking. Drivers differ in
@@ -22,9 +22,9 @@ only in the new lane. Lateral lane-keeping wander and NGSIM-like position noise
 
 Numerics: 10 Hz ballistic update (Treiber & Kanagaraj's "ballistic" scheme,
 speed clamped at zero); every step is vectorised over vehicles (a sort by
-(lane, position) finds leaders and followers, :mod:`hltp.data.simulate_lanes`),
+(lane, position) finds leaders and followers, :mod:`hltp.data.simulate.lanes`),
 so ten minutes of five-lane traffic take seconds. The scenario and drivers are configured in
-:mod:`hltp.data.simulate_config`; :mod:`hltp.data.simulate_output` writes the NGSIM file.
+:mod:`hltp.data.simulate.config`; :mod:`hltp.data.simulate.output` writes the NGSIM file.
 """
 
 from __future__ import annotations
@@ -34,10 +34,10 @@ from typing import Callable
 
 import numpy as np
 
-from hltp.data.driver_models import mobil_decision
+from hltp.data.simulate.drivers import mobil_decision
 from hltp.data.schema import FRAME_PERIOD_S, FT
-from hltp.data.simulate_config import SimulationConfig, draw_drivers
-from hltp.data.simulate_lanes import (FAR_AWAY_M, LANE_WIDTH_M, Fleet, LaneView, entry_in_lane,
+from hltp.data.simulate.config import SimulationConfig, draw_drivers
+from hltp.data.simulate.lanes import (FAR_AWAY_M, LANE_WIDTH_M, Fleet, LaneView, entry_in_lane,
                                       fleet_idm, lane_centre_m, lane_key, lane_view)
 
 MAX_DECEL = 9.0         # m/s^2, physical braking limit (MOBIL paper: ~9 m/s^2)
@@ -106,7 +106,7 @@ class HighwaySimulator:
     # --- one step ---------------------------------------------------------------------
 
     def _scene(self) -> LaneView:
-        """This step's lane view (:mod:`hltp.data.simulate_lanes`)."""
+        """This step's lane view (:mod:`hltp.data.simulate.lanes`)."""
         return lane_view(self.fleet, self.ramp_lane,
                          self.cfg.ramp_end_m if self.ramp_lane else FAR_AWAY_M)
 

@@ -40,7 +40,7 @@ from hltp.data.schema import (
     ReadReport,
     Tracks,
 )
-from hltp.data.validate import finish_tracks
+from hltp.data.readers.validate import finish_tracks
 from hltp.errors import UserError
 
 LAYOUTS = {len(MAT_CSLSTM_COLUMNS): (MAT_CSLSTM_COLUMNS, 2),

@@ -7,7 +7,7 @@ teacher's output for a sample is the same every epoch. This module computes it
 once per sample of a split, stores it as memory-mapped ``.npy`` arrays and
 serves it with the batch: :class:`TaughtSamples` wraps a split so that
 ``batch(idx)`` returns a :class:`TaughtBatch`, a ``TrajBatch`` that also
-carries those rows, and :class:`hltp.distill.KDMDistiller` reads the teacher's
+carries those rows, and :class:`hltp.training.distill.KDMDistiller` reads the teacher's
 prediction from it instead of running the teacher. The trainer, the seeded
 epoch order, ``--resume`` and DDP sharding are unchanged: they only ever see
 sample indices.
@@ -51,7 +51,7 @@ from torch import Tensor, nn
 
 from hltp.data.batch import TrajBatch
 from hltp.data.cache import atomic_directory
-from hltp.distributed import DistEnv, barrier
+from hltp.runtime.distributed import DistEnv, barrier
 from hltp.errors import UserError
 from hltp.models.output import Prediction
 

@@ -45,10 +45,10 @@ from hltp.data.schema import (
     ReadReport,
     Tracks,
 )
-from hltp.data.tables import check_numeric, read_text_table
-from hltp.data.validate import finish_tracks
+from hltp.data.readers.tables import check_numeric, read_text_table
+from hltp.data.readers.validate import finish_tracks
 from hltp.errors import UserError
-from hltp.progress import progress
+from hltp.runtime.progress import progress
 
 TRACKS_USED = ("frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity",
                "xAcceleration", "laneId")

@@ -32,19 +32,19 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
 
-from hltp import checkpoint as ck
+from hltp.training import checkpoint as ck
 from hltp.data.prepare import PrepareConfig, prepare
-from hltp.data.simulate_config import SimulationConfig
-from hltp.data.simulate_output import simulate_to_folder
-from hltp.demo_config import DemoConfig
-from hltp.demo_steps import export_student, measure_models, write_report
+from hltp.data.simulate.config import SimulationConfig
+from hltp.data.simulate.output import simulate_to_folder
+from hltp.demo.options import DemoConfig
+from hltp.demo.steps import export_student, measure_models, write_report
 from hltp.errors import UserError
-from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
+from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import MeasureConfig
 from hltp.experiments.measure import checkpoint_stamp
 from hltp.io import atomic_write_json
-from hltp.plot_runs import PlotConfig, plot_runs
-from hltp.runs import TrainRequest, train
+from hltp.plots.runs import PlotConfig, plot_runs
+from hltp.training.runs import TrainRequest, train
 
 # Small model sizes for a CPU demo; the defaults are the paper's (teacher 453 K, student 127 K).
 DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {

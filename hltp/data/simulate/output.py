@@ -1,4 +1,4 @@
-"""Turn a :class:`~hltp.data.simulate.SimulationResult` into an NGSIM raw file and a summary.
+"""Turn a :class:`~hltp.data.simulate.traffic.SimulationResult` into an NGSIM raw file and a summary.
 
 The file is NGSIM's original ``trajectories-*.txt``: whitespace-separated, no
 header, the 18 columns of :data:`hltp.data.schema.NGSIM_RAW_COLUMNS`, feet,
@@ -33,9 +33,9 @@ from hltp.data.cache import check_output_folder, make_folder
 from hltp.data.samples import SampleConfig
 from hltp.data.scene import KMH, VisualPoolingConfig
 from hltp.data.schema import FRAME_PERIOD_S, FT, NGSIM_RAW_COLUMNS
-from hltp.data.simulate import SimulationConfig, SimulationResult, simulate, total_steps
+from hltp.data.simulate.traffic import SimulationConfig, SimulationResult, simulate, total_steps
 from hltp.io import atomic_open, atomic_write_json
-from hltp.progress import progress as progress_bar
+from hltp.runtime.progress import progress as progress_bar
 
 GLOBAL_ORIGIN_FT = (6_451_000.0, 1_873_000.0)  # Global_X, Global_Y of Local (0, 0)
 STANDING_TIME_HEADWAY = 9999.99

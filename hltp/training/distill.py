@@ -2,7 +2,7 @@
 
 The student's loss has two levels (the paper's "Knowledge Distillation
 Modulation", after Kendall et al. 2018). With ``L_stu_traj``, ``L_stu_man``
-the student's supervised losses (:mod:`hltp.objectives`) and ``L_dis_traj``,
+the student's supervised losses (:mod:`hltp.training.objectives`) and ``L_dis_traj``,
 ``L_dis_man`` the MSE between student and teacher outputs
 (:func:`hltp.losses.distillation_traj_loss`,
 :func:`hltp.losses.distillation_maneuver_loss`)::
@@ -40,8 +40,8 @@ from torch import Tensor, nn
 from hltp import losses
 from hltp.data.batch import TrajBatch
 from hltp.models.output import Prediction
-from hltp.objectives import LossConfig, LossOutput, Objective, logged, maneuver_term, traj_nll
-from hltp.teacher_cache import TaughtBatch
+from hltp.training.objectives import LossConfig, LossOutput, Objective, logged, maneuver_term, traj_nll
+from hltp.training.teacher_cache import TaughtBatch
 
 # Order of the four losses and of the log-variances.
 SIGMAS = ("t", "m", "s", "d")
@@ -54,7 +54,7 @@ class KDMConfig:
     log_var_bounds: tuple[float, float] = (-6.0, 6.0)
     log_var_lr_scale: float = 10.0  # the log-variances' learning rate / the model's
     # The teacher's outputs computed once per training and validation sample and read from a
-    # memory-mapped cache (hltp.teacher_cache); false runs the teacher on every batch (for
+    # memory-mapped cache (hltp.training.teacher_cache); false runs the teacher on every batch (for
     # datasets whose cache, about 3 KB a sample, does not fit on the disk).
     teacher_cache: bool = True
     teacher_cache_dir: str = ""  # where the cache lives; "" = the run folder

@@ -1,11 +1,11 @@
 """Every model kind's training objective: its config and how it is built.
 
-Objectives (:func:`build_objective`) return :class:`~hltp.objectives.LossOutput`
+Objectives (:func:`build_objective`) return :class:`~hltp.training.objectives.LossOutput`
 and own every learnable parameter of training:
 
 - ``teacher``: ``L_traj + L_man + L_st``.
 - ``student``: with a ``teacher`` given, KDM distillation against it
-  (:class:`hltp.distill.KDMDistiller`; ``cfg.kdm.learned = False`` for fixed
+  (:class:`hltp.training.distill.KDMDistiller`; ``cfg.kdm.learned = False`` for fixed
   equal weights); without one, the plain ``L_traj + L_man`` (the paper's
   ablation F, HLTP++(SM)).
 - ``cslstm``: CS-LSTM's schedule: ``cfg.loss.pretrain_epochs`` (default 5)
@@ -27,10 +27,10 @@ from dataclasses import dataclass, field
 
 from torch import nn
 
-from hltp.distill import KDMConfig, KDMDistiller
+from hltp.training.distill import KDMConfig, KDMDistiller
 from hltp.errors import UserError
 from hltp.models.registry import check_kind
-from hltp.objectives import LossConfig, Objective, SupervisedObjective
+from hltp.training.objectives import LossConfig, Objective, SupervisedObjective
 
 
 @dataclass

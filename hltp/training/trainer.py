@@ -24,15 +24,15 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
-from hltp import checkpoint as ck
+from hltp.training import checkpoint as ck
 from hltp.data.loader import EpochBatches, iter_batches, subsample
-from hltp.distributed import DistEnv
+from hltp.runtime.distributed import DistEnv
 from hltp.errors import UserError
 from hltp.io import atomic_write_json, atomic_write_text, csv_text
 from hltp.metrics import MeanAccumulator, TrajectoryMetrics
-from hltp.precision import autocast
-from hltp.progress import progress, write
-from hltp.run_config import RunConfig
+from hltp.runtime.precision import autocast
+from hltp.runtime.progress import progress, write
+from hltp.training.run_config import RunConfig
 
 
 def objective_weights(objective: nn.Module, model: nn.Module) -> dict[str, float]:

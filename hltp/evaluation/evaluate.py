@@ -19,19 +19,19 @@ import numpy as np
 import torch
 from torch import nn
 
-from hltp.checkpoint import load_model
+from hltp.training.checkpoint import load_model
 from hltp.data.batch import TrajBatch
 from hltp.data.dataset import open_prepared
 from hltp.data.loader import iter_batches, subsample
 from hltp.data.transforms import with_missing
-from hltp.distributed import resolve_device
+from hltp.runtime.distributed import resolve_device
 from hltp.errors import UserError
 from hltp.metrics import TrajectoryMetrics
 from hltp.models.constant_velocity import ConstantVelocity
 from hltp.models.summary import count_parameters
-from hltp.precision import autocast
-from hltp.progress import progress as progress_bar
-from hltp.run_config import check_data_fits, model_lengths
+from hltp.runtime.precision import autocast
+from hltp.runtime.progress import progress as progress_bar
+from hltp.training.run_config import check_data_fits, model_lengths
 
 HALF_HISTORY_STEPS = 8
 SCORED_MULTIMODAL = "most likely predicted maneuver (argmax of predicted lon x lat probabilities)"
@@ -45,7 +45,7 @@ class EvalConfig:
     half_history: bool = False
     batch_size: int = 1024
     device: str = "cpu"
-    precision: str = "fp32"  # or bf16: the forward under autocast (hltp.precision)
+    precision: str = "fp32"  # or bf16: the forward under autocast (hltp.runtime.precision)
     progress: bool = True
     max_samples: int = 0  # score a seeded random subset of this size (0 = the whole split)
     seed: int = 0

@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hltp.checkpoint import load_model
+from hltp.training.checkpoint import load_model
 from hltp.data.dataset import open_prepared
 from hltp.errors import UserError
-from hltp.evaluate import EvalConfig, evaluate_baseline, evaluate_run
+from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.models.summary import count_parameters
-from hltp.plots import (plot_heatmaps, plot_kdm_curves, plot_missing_curve, plot_modes, plot_rmse_horizons,
+from hltp.plots.figures import (plot_heatmaps, plot_kdm_curves, plot_missing_curve, plot_modes, plot_rmse_horizons,
                         plot_training_curves)
 
 

@@ -40,9 +40,9 @@ from hltp.data.schema import (
     ReadReport,
     Tracks,
 )
-from hltp.data.mat import load_variables
-from hltp.data.tables import check_numeric, read_text_table
-from hltp.data.validate import finish_tracks
+from hltp.data.readers.mat import load_variables
+from hltp.data.readers.tables import check_numeric, read_text_table
+from hltp.data.readers.validate import finish_tracks
 from hltp.errors import UserError
 
 ZERO_IS_UNKNOWN = ("length", "width", "v_class")

@@ -21,14 +21,14 @@ from typing import Iterable
 
 import numpy as np
 
-from hltp.data.csv import read_csv_tracks
-from hltp.data.highd import read_highd
-from hltp.data.mat import read_mat
-from hltp.data.ngsim import read_ngsim
-from hltp.data.read_options import ReadOptions
+from hltp.data.readers.csv import read_csv_tracks
+from hltp.data.readers.highd import read_highd
+from hltp.data.readers.mat import read_mat
+from hltp.data.readers.ngsim import read_ngsim
+from hltp.data.readers.options import ReadOptions
 from hltp.data.schema import PresetSamples, ReadReport, ReadResult, Tracks
 from hltp.errors import UserError
-from hltp.progress import progress
+from hltp.runtime.progress import progress
 
 # The fixed units of formats that define them (an explicit --units must agree).
 NATIVE_UNITS = {"ngsim": "ft", "highd": "m"}

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hltp.data.driver_models import idm_acceleration
+from hltp.data.simulate.drivers import idm_acceleration
 from hltp.data.schema import FT
 
 LANE_WIDTH_M = 12 * FT

@@ -1,0 +1,1 @@
+"""Dataset readers: NGSIM, highD, .mat sets and any CSV, normalised to one schema."""

@@ -1,0 +1,1 @@
+"""The built-in highway simulator (IDM + MOBIL), writing NGSIM's raw format."""

@@ -1,0 +1,1 @@
+"""Evaluation: scoring runs on a split (RMSE at 1-5 s, ...) and writing predictions."""

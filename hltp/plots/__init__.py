@@ -1,0 +1,1 @@
+"""Figures: training curves, trajectories and mixture heat maps, and the figures of trained runs."""

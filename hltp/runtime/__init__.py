@@ -1,0 +1,1 @@
+"""Runtime of every command: threads, memory reuse, precision, distributed ranks, progress bars."""

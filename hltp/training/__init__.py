@@ -1,0 +1,1 @@
+"""Training: the run config, objectives and KDM distillation, the trainer, runs and checkpoints."""
