@@ -76,6 +76,31 @@ def leaky_step(
     return spike, v_pre, NeuronState(v=v_next)
 
 
+RESETS = ("subtract", "zero")
+
+
+def leaky_step_to_zero(
+    current: Tensor, state: NeuronState, params: NeuronParams
+) -> tuple[Tensor, Tensor, NeuronState]:
+    """:func:`leaky_step` with a hard reset: ``V_next = V_pre * (1 - spike)``.
+
+    NIR's LIF resets to ``v_reset``, and the NIR importers of snntorch and norse
+    both run exactly this (``reset_mechanism="zero"``, ``reset_value`` with
+    ``v_reset = 0``); the deployable student uses it so that its graph runs the
+    same in them as here.
+
+    >>> from fasnn.surrogate import exp_surrogate
+    >>> p = NeuronParams(beta=torch.tensor(0.5), rest=torch.tensor(0.0),
+    ...                  threshold=torch.tensor([1.0]), surrogate=exp_surrogate())
+    >>> spike, v_pre, s = leaky_step_to_zero(torch.tensor([[0.7]]), NeuronState(v=torch.tensor([[0.8]])), p)
+    >>> spike.item(), round(v_pre.item(), 4), s.v.item()
+    (1.0, 1.1, 0.0)
+    """
+    v_pre = torch.addcmul(current + (1.0 - params.beta) * params.rest, params.beta, state.v)
+    spike = params.surrogate(v_pre, params.threshold)
+    return spike, v_pre, NeuronState(v=v_pre * (1.0 - spike))
+
+
 class IntegratorState(NamedTuple):
     """State of a non-spiking leaky integrator between steps."""
 

@@ -111,6 +111,7 @@ class FASNN(nn.Module):
         window: steps per Fourier window. Needed by :meth:`step` with Fourier
             features; when given, sequences must have exactly ``window`` steps.
         bias: bias of the synaptic ``Linear``.
+        reset: the neuron's reset, ``"subtract"`` (the paper's) or ``"zero"`` (NIR's).
         neuron_config, **constants: the neuron's constants, passed to :class:`AdaptiveLeaky`
             (:class:`~fasnn.NeuronConfig`, its fields as keywords overriding it).
     """
@@ -125,6 +126,7 @@ class FASNN(nn.Module):
         spectrum: str = "paper",
         window: int | None = None,
         bias: bool = True,
+        reset: str = "subtract",
         neuron_config: NeuronConfig | None = None,
         **constants: float,
     ) -> None:
@@ -140,7 +142,7 @@ class FASNN(nn.Module):
         self.window = window
         self.synapse = nn.Linear(in_features, hidden_features, bias=bias)
         self.neuron = AdaptiveLeaky(hidden_features, adaptive_threshold=adaptive_threshold,
-                                    neuron_config=neuron_config, **constants)
+                                    reset=reset, neuron_config=neuron_config, **constants)
 
     def extra_repr(self) -> str:
         return f"fourier={self.fourier}, spectrum={self.spectrum_kind!r}, window={self.window}"

@@ -34,7 +34,7 @@ import torch
 from torch import Tensor
 
 from .config import NeuronConfig, resolve_neuron_config
-from .functional import NeuronParams, NeuronState, decay, leaky_step
+from .functional import RESETS, NeuronParams, NeuronState, decay, leaky_step, leaky_step_to_zero
 from .surrogate import exp_surrogate
 
 
@@ -45,11 +45,13 @@ def _unregister(module: snntorch.SpikingNeuron) -> None:
 
 
 class AdaptiveLeaky(snntorch.Leaky):
-    """Leaky integrate-and-fire neuron with soft reset and an optional learnable threshold.
+    """Leaky integrate-and-fire neuron with soft (or hard) reset and an optional learnable threshold.
 
     Args:
         size: number of neurons H.
         adaptive_threshold: learn ``U0`` per neuron (AST) or keep it fixed.
+        reset: ``"subtract"`` (the paper's soft reset, ``V <- V - U0``) or ``"zero"``
+            (``V <- 0``, :func:`~fasnn.functional.leaky_step_to_zero`: NIR's reset).
         neuron_config: the neuron's constants (:class:`~fasnn.NeuronConfig`: initial
             ``threshold`` U0, leak ``eta``, step ``dt``, ``rest`` voltage U, surrogate
             ``w_g`` and ``s``, ``min_threshold``); default ``NeuronConfig()``.
@@ -65,23 +67,27 @@ class AdaptiveLeaky(snntorch.Leaky):
         size: int,
         *,
         adaptive_threshold: bool = True,
+        reset: str = "subtract",
         neuron_config: NeuronConfig | None = None,
         **constants: float,
     ) -> None:
         if size < 1:
             raise ValueError(f"size must be a positive number of neurons, got {size}")
+        if reset not in RESETS:
+            raise ValueError(f"reset must be one of {RESETS}, got {reset!r}")
         cfg = resolve_neuron_config(neuron_config, constants)
         super().__init__(
             beta=decay(cfg.dt, cfg.eta),
             threshold=torch.full((size,), cfg.threshold),
             spike_grad=exp_surrogate(cfg.w_g, cfg.s),
             learn_threshold=adaptive_threshold,
-            reset_mechanism="subtract",
+            reset_mechanism="subtract" if reset == "subtract" else "zero",
         )
         _unregister(self)
         self.register_buffer("rest", torch.tensor(cfg.rest))
         self.size = size
         self.adaptive_threshold = adaptive_threshold
+        self.reset = reset
         self.neuron_config = cfg
 
     @property
@@ -97,7 +103,8 @@ class AdaptiveLeaky(snntorch.Leaky):
         return self.neuron_config.min_threshold
 
     def extra_repr(self) -> str:
-        return (f"{self.size}, adaptive_threshold={self.adaptive_threshold}, eta={self.eta}, "
+        return (f"{self.size}, adaptive_threshold={self.adaptive_threshold}, reset={self.reset!r}, "
+                f"eta={self.eta}, "
                 f"dt={self.dt}, w_g={self.spike_grad.w_g}, s={self.spike_grad.s}")
 
     def params(self) -> NeuronParams:
@@ -126,4 +133,5 @@ class AdaptiveLeaky(snntorch.Leaky):
                 f"state has shape {tuple(state.v.shape)} but the current has shape "
                 f"{tuple(current.shape)}; make a new state with init_state({current.shape[0]})"
             )
-        return leaky_step(current, state, self.params())
+        step = leaky_step if self.reset == "subtract" else leaky_step_to_zero
+        return step(current, state, self.params())

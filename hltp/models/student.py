@@ -29,6 +29,13 @@ spiking layer), ``adaptive_threshold`` / ``fourier`` (SNN, A-SNN, F-SNN,
 FA-SNN), ``multimodal`` (ablation E), ``n_lat`` / ``n_lon`` (3 x 2 or 3 x 3);
 ``velocity_anchor`` (on by default; not in the paper) as in the teacher.
 
+``neuromorphic=True`` is the deployable student: its whole forward, from the input
+currents to the trajectory output, is a graph of NIR primitives (Affine -> LIF ->
+Affine -> LIF -> Affine, :mod:`hltp.models.neuromorphic`) of ``hidden`` and
+``neuromorphic_hidden`` neurons, read by O(outputs) host operations; ``readout``,
+``fourier``, ``spectrum``, ``encoding`` and ``decoder`` do not apply to it (there is no
+spectrum, no dense head and no separate decoder). ``hltp-export nir`` writes its graph.
+
 >>> import torch
 >>> Student().num_parameters() <= 130_000
 True
@@ -40,11 +47,13 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import fasnn
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from hltp.data.batch import AGENTS, TrajBatch
 from hltp.models.decoder import DecoderConfig, MultimodalDecoder, last_step
+from hltp.models.neuromorphic import SpikingGraph, graph_outputs, host_prediction
 from hltp.models.output import Prediction
 from hltp.models.predictor_config import PredictorConfig
 from hltp.models.summary import count_parameters
@@ -72,6 +81,9 @@ class StudentConfig(PredictorConfig):
     neuron_config: fasnn.NeuronConfig = field(default_factory=fasnn.NeuronConfig)
     # The efficient default (module docstring); --set model.decoder.kind=lstm is the paper's.
     decoder: DecoderConfig = field(default_factory=lambda: DecoderConfig(kind="oneshot", hidden=80))
+    # The deployable student (module docstring): one all-spiking graph that NIR tools run.
+    neuromorphic: bool = False
+    neuromorphic_hidden: int = 128  # H_2, the second LIF layer of the deployable student
 
 
 class Student(nn.Module):
@@ -81,6 +93,14 @@ class Student(nn.Module):
         super().__init__()
         self.cfg = cfg = cfg if cfg is not None else StudentConfig()
         in_features = AGENTS * VISUAL_FEATURES
+        if cfg.neuromorphic:
+            if cfg.neuron != "fasnn":
+                raise ValueError("neuromorphic = true is a spiking student; it needs neuron = 'fasnn'")
+            self.graph = SpikingGraph(in_features, (cfg.hidden, cfg.neuromorphic_hidden),
+                                      graph_outputs(cfg.n_lat, cfg.n_lon, cfg.fut_steps, cfg.multimodal),
+                                      adaptive_threshold=cfg.adaptive_threshold,
+                                      neuron_config=cfg.neuron_config)
+            return
         if cfg.readout not in ("features", "spikes"):
             raise ValueError(f"student readout must be 'features' or 'spikes', got {cfg.readout!r}")
         if cfg.neuron == "fasnn":
@@ -109,8 +129,8 @@ class Student(nn.Module):
     def num_parameters(self) -> int:
         return count_parameters(self)
 
-    def encode(self, batch: TrajBatch) -> Tensor:
-        """(B, E) encoding of the last ``hist_steps`` steps of ``batch``."""
+    def input_sequence(self, batch: TrajBatch) -> Tensor:
+        """(T, B, F) the pooled visual vectors of the last ``hist_steps`` steps: the spiking input."""
         if batch.hist_steps < self.cfg.hist_steps:
             raise ValueError(f"student needs {self.cfg.hist_steps} history steps, "
                              f"the batch has {batch.hist_steps}")
@@ -118,7 +138,14 @@ class Student(nn.Module):
         visual = pooled_visual(batch.visual, batch.visual_weight, batch.agent_mask,
                                use_weight=self.cfg.visual_pooling)  # (B, A, T, 4)
         b, a, t, f = visual.shape
-        seq = visual.permute(2, 0, 1, 3).reshape(t, b, a * f)  # (T, B, F)
+        return visual.permute(2, 0, 1, 3).reshape(t, b, a * f)  # (T, B, F)
+
+    def encode(self, batch: TrajBatch) -> Tensor:
+        """(B, E) encoding of the last ``hist_steps`` steps of ``batch``."""
+        if self.cfg.neuromorphic:
+            raise ValueError("the deployable student (neuromorphic = true) has no encoding; "
+                             "its graph ends at the outputs")
+        seq = self.input_sequence(batch)  # (T, B, F)
         if self.cfg.neuron == "recurrent":
             _, last = self.rnn(seq)  # (1, B, H_r)
             return self.head(last[0])
@@ -144,6 +171,11 @@ class Student(nn.Module):
 
     def forward(self, batch: TrajBatch) -> Prediction:
         drift = last_step(batch.hist) if self.cfg.velocity_anchor else None  # (B, 2)
+        if self.cfg.neuromorphic:
+            cfg = self.cfg
+            return host_prediction(self.graph(self.input_sequence(batch)).output, n_lat=cfg.n_lat,
+                                   n_lon=cfg.n_lon, fut_steps=cfg.fut_steps, multimodal=cfg.multimodal,
+                                   drift=drift)
         return self.decoder(self.encode(batch), drift=drift)
 
     def forward_maneuver(self, batch: TrajBatch, lat: Tensor, lon: Tensor) -> Prediction:
@@ -152,5 +184,12 @@ class Student(nn.Module):
         ``traj`` is (B, 1, T_f, 5), mode ``lon * n_lat + lat`` of :meth:`forward`,
         without decoding the other modes. Not a forecast: it is given the labels.
         """
+        if self.cfg.neuromorphic:  # the graph computes every mode at once: pick the labelled one
+            pred = self(batch)
+            if pred.lat_prob is None:
+                return pred
+            mode = lon * self.cfg.n_lat + lat  # (B,)
+            traj = pred.traj[torch.arange(len(mode), device=mode.device), mode][:, None]  # (B, 1, T_f, 5)
+            return Prediction(traj, pred.lat_prob, pred.lon_prob)
         drift = last_step(batch.hist) if self.cfg.velocity_anchor else None  # (B, 2)
         return self.decoder.forward_maneuver(self.encode(batch), lat, lon, drift=drift)
