@@ -35,13 +35,14 @@ integers themselves (``weight_int8``, ``bias_int``, ``threshold_int``, ``decay_1
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from hltp.models.fixed_point import DECAY_BITS, FixedPointGraph, fixed_layers
-from hltp.models.neuromorphic import SpikingGraph, host_prediction
+from hltp.models.neuromorphic import SpikingGraph
 
 DT = 1e-4  # seconds per step for which the tau's are written (snntorch's importer fixes it)
 WEIGHTS = ("fp32", "int8")
@@ -134,8 +135,16 @@ def reference_io(model: torch.nn.Module, batch, *, weights: str = "fp32") -> dic
     return out
 
 
-def prediction_from_output(graph_meta: dict[str, Any], output: torch.Tensor, drift: torch.Tensor | None):
-    """The host's side of an exported graph: its output (T, B, O) -> a Prediction."""
-    return host_prediction(output, n_lat=int(graph_meta["n_lat"]), n_lon=int(graph_meta["n_lon"]),
-                           fut_steps=int(graph_meta["fut_steps"]), multimodal=bool(graph_meta["multimodal"]),
-                           drift=drift)
+def export_student_nir(model: torch.nn.Module, path: str | Path, *, weights: str = "fp32",
+                       dt: float = DT) -> dict[str, Any]:
+    """Write the deployable student's graph to ``path``; a summary dict."""
+    import nir
+
+    graph = student_to_nir(model, weights=weights, dt=dt)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    nir.write(str(path), graph)
+    lifs = [n for n in graph.nodes if n.startswith("lif")]
+    return {"path": str(path), "weights": weights, "dt": dt, "inputs": int(graph.nodes["affine0"].weight.shape[1]),
+            "neurons": [int(graph.nodes[n].tau.shape[0]) for n in lifs],
+            "outputs": int(graph.nodes["readout"].weight.shape[0])}

@@ -40,6 +40,10 @@ def register(subparsers) -> None:
     p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
                    help="fp32 (default) or bf16: the forward under autocast; faster on GPUs and "
                         "on CPUs with bf16 matrix units (AMX)")
+    p.add_argument("--fixed-point", choices=["int8"], default=None,
+                   help="score the deployable student (model.neuromorphic=true) in fixed point: int8 "
+                        "weights per neuron, integer thresholds and state, 12-bit decay "
+                        "(hltp.models.fixed_point)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar")
     add_threads_argument(p)
@@ -61,7 +65,10 @@ def run(args: argparse.Namespace) -> int:
     resolve_device(args.device)  # no GPU: one clear line before the data is read
     cfg = EvalConfig(split=args.split, missing_s=args.missing, half_history=args.half_history,
                      batch_size=args.batch_size, device=args.device, precision=args.precision,
-                     progress=args.progress, max_samples=args.max_samples, seed=args.seed)
+                     progress=args.progress, max_samples=args.max_samples, seed=args.seed,
+                     fixed_point=args.fixed_point)
+    if args.baseline and args.fixed_point:
+        raise UserError("--fixed-point scores a trained deployable student, not a baseline")
     if args.baseline:
         report = evaluate_baseline(args.baseline, args.data, cfg)
     else:

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from hltp.models.fixed_point import to_fixed_point
 from hltp.training.checkpoint import load_model
 from hltp.data.batch import TrajBatch
 from hltp.data.dataset import open_prepared
@@ -49,6 +50,7 @@ class EvalConfig:
     progress: bool = True
     max_samples: int = 0  # score a seeded random subset of this size (0 = the whole split)
     seed: int = 0
+    fixed_point: str | None = None  # "int8": the deployable student in fixed point (hltp.models.fixed_point)
 
 
 def input_transform(missing_s: float | None, half_history: bool) -> Callable[[TrajBatch], TrajBatch]:
@@ -196,8 +198,15 @@ def evaluate_run(run, data_dir, cfg: EvalConfig, *, registry=None) -> dict:
         raise UserError(f"{run}: this {ckpt['kind']} needs {hist_steps} history steps; "
                         f"--half-history gives {HALF_HISTORY_STEPS}")
     name = ckpt["kind"] + ("(h)" if cfg.half_history else "")
+    if cfg.fixed_point is not None:
+        try:
+            model = to_fixed_point(model, cfg.fixed_point)
+        except ValueError as e:
+            raise UserError(f"{run}: {e}") from None
+        name += f"[{cfg.fixed_point}]"
     report = evaluate_model(model, name, data_dir, cfg,
                             multimodal=bool(getattr(model_cfg, "multimodal", True)))
     report.update({"run": str(run), "epoch": ckpt["epoch"], "finished": bool(ckpt["finished"]),
+                   "fixed_point": cfg.fixed_point,
                    "trained_on": ckpt["config"].get("data", {}).get("hash")})
     return report
