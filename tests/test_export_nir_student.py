@@ -1,0 +1,109 @@
+"""The deployable student's NIR graph runs in norse's and snntorch's own importers as in ours."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nir
+import numpy as np
+import pytest
+import torch
+
+from hltp.config import to_dict
+from hltp.data.synthetic import synthetic_batch
+from hltp.models.student import Student, StudentConfig
+from hltp.training.checkpoint import save_checkpoint
+from hltp_export.cli import main as export_main
+from hltp_export.nir_run import parity, run_in
+from hltp_export.nir_student import DT, reference_io, student_to_nir
+
+pytest.importorskip("norse")
+
+
+@pytest.fixture(scope="module")
+def model() -> Student:
+    """A small deployable student with a threshold of its own per neuron and busy layers."""
+    torch.manual_seed(3)
+    student = Student(StudentConfig(neuromorphic=True, hidden=24, neuromorphic_hidden=16)).eval()
+    with torch.no_grad():
+        student.graph.layers[0].synapse.weight.mul_(30.0)  # synthetic inputs are small
+        for layer in student.graph.layers:
+            layer.neuron.threshold.copy_(0.5 + torch.rand(layer.hidden_features))
+    return student
+
+
+@pytest.fixture(scope="module")
+def batch():
+    return synthetic_batch(24, seed=5)
+
+
+def written(graph, tmp_path: Path):
+    nir.write(str(tmp_path / "g.nir"), graph)
+    return nir.read(str(tmp_path / "g.nir"))
+
+
+def test_graph_folds_thresholds_and_r_and_states_dt(model: Student) -> None:
+    graph = student_to_nir(model)
+    assert list(graph.nodes) == ["input", "affine0", "lif0", "affine1", "lif1", "readout", "output"]
+    assert {type(n).__name__ for n in graph.nodes.values()} == {"Input", "Affine", "LIF", "Output"}
+    assert graph.metadata["dt"] == DT and graph.metadata["steps"] == 8 and "input current" in graph.metadata["input"]
+    layer, lif, affine = model.graph.layers[0], graph.nodes["lif0"], graph.nodes["affine0"]
+    beta = float(layer.neuron.beta)
+    np.testing.assert_allclose(lif.tau, DT / (1 - beta), rtol=1e-6)
+    assert (lif.v_threshold == 1).all() and (lif.r == 1).all() and (lif.v_reset == 0).all() and (lif.v_leak == 0).all()
+    u0 = layer.neuron.threshold.detach().numpy()
+    np.testing.assert_allclose(affine.weight * (u0 * (1 - beta))[:, None], layer.synapse.weight.detach(), rtol=1e-5)
+    assert graph.nodes["readout"].weight.shape == (755, 16)
+
+
+@pytest.mark.parametrize("weights", ["fp32", "int8"])
+@pytest.mark.parametrize("framework", ["norse", "snntorch"])
+def test_importers_run_the_graph_exactly(model, batch, tmp_path: Path, weights: str, framework: str) -> None:
+    ref = reference_io(model, batch, weights=weights)
+    assert 0.05 < ref["spikes_lif0"].mean() < 0.6 and 0.02 < ref["spikes_lif1"].mean() < 0.6  # resets happen
+    got = run_in(framework, written(student_to_nir(model, weights=weights), tmp_path), ref["input"])
+    p = parity(ref, got)
+    assert p["spike_mismatches"] == {"lif0": 0, "lif1": 0}
+    assert p["spike_decisions"] == 8 * 24 * (24 + 16)
+    assert p["max_output_diff"] <= p["tolerance"] and p["steps_within_tolerance"] == 8
+
+
+def test_int8_graph_carries_the_integers(model) -> None:
+    graph = student_to_nir(model, weights="int8")
+    meta = graph.nodes["affine0"].metadata
+    w = meta["weight_int8"]
+    assert w.dtype == np.int8 and np.abs(w).max() == 127 and graph.metadata["weights"] == "int8"
+    assert meta["decay_12bit"] == round(4096 * float(model.graph.layers[0].neuron.beta))
+    # the float arrays are the integers, folded: row h is W_int / ((theta_h + 1/2) (1 - beta_q))
+    beta_q = meta["decay_12bit"] / 4096
+    fold = (meta["threshold_int"] + 0.5) * (1 - beta_q)
+    np.testing.assert_allclose(graph.nodes["affine0"].weight * fold[:, None], w, rtol=1e-5, atol=1e-4)
+
+
+def saved_run(tmp_path: Path, student: Student) -> Path:
+    run = tmp_path / "run"
+    run.mkdir()
+    save_checkpoint(run / "checkpoint.pt", {"kind": "student", "config": {"model": to_dict(student.cfg)},
+                                            "model": student.state_dict()})
+    return run
+
+
+def test_cli_writes_graph_and_reference_io_and_checks_both(model, tmp_path: Path, capsys) -> None:
+    run = saved_run(tmp_path, model)
+    out, ref = tmp_path / "s.nir", tmp_path / "ref.npz"
+    assert export_main(["nir", str(run), "--out", str(out), "--reference-io", str(ref), "--samples", "5",
+                        "--weights", "int8", "--threads", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "LIF 24 -> LIF 16 -> 755 outputs, dt = 0.0001 s per step" in text
+    for framework in ("norse", "snntorch"):
+        assert f"{framework}: 0 of 1600 spike decisions differ" in text  # 8 steps x 5 samples x 40 neurons
+    io = np.load(ref)
+    assert io["input"].shape == (8, 5, 160) and io["output"].shape == (8, 5, 755)
+    assert nir.read(str(out)).metadata["weights"] == "int8"
+
+
+def test_cli_refuses_int8_and_reference_io_for_other_students(tmp_path: Path, capsys) -> None:
+    run = saved_run(tmp_path, Student(StudentConfig(hidden=8, encoding=8)))
+    assert export_main(["nir", str(run), "--out", str(tmp_path / "s.nir"), "--weights", "int8"]) == 2
+    assert "need the deployable student" in capsys.readouterr().err
+    assert not (tmp_path / "s.nir").exists()
