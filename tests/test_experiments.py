@@ -158,11 +158,14 @@ def test_efficiency_measures_every_variant_with_both_switches_pinned(tiny, capsy
     result, _ = experiment("efficiency", tiny, capsys)
     first, *variants = result["rows"]
     assert first["run"] == "student" and first["overrides"] == list(PAPER_STUDENT)
+    *variants, deployable = variants
     assert [r["run"] for r in variants] == ["student_oneshot", "student_spiking", "student_spikes",
                                             "student_spiking_spikes"]
     for row in [first, *variants]:
         assert row["avg_mean"] > 0 and row["params"] > 0
         assert {o.split("=")[0] for o in row["overrides"]} == {"model.decoder.kind", "model.readout"}
+    assert deployable["run"] == "student_deployable" and deployable["overrides"] == ["model.neuromorphic=true"]
+    assert deployable["avg_mean"] > 0 and deployable["params"] > 0
 
 
 def test_a_killed_run_resumes_and_all_reuses_every_run(tiny, capsys, monkeypatch):

@@ -28,7 +28,7 @@ TINY_MODEL_OVERRIDES: dict[str, tuple[str, ...]] = {
     "teacher": ("temporal.embed=8", "temporal.hidden=8", "temporal.heads=1", "spatial.channels=8",
                 "spatial.heads=1", "spatial.head_features=4", "itransformer.d_model=8",
                 "itransformer.heads=1", "itransformer.ff=8", "itransformer.layers=1", "decoder.hidden=8"),
-    "student": ("hidden=8", "recurrent_hidden=8", "encoding=8", "decoder.hidden=8"),
+    "student": ("hidden=8", "recurrent_hidden=8", "encoding=8", "decoder.hidden=8", "neuromorphic_hidden=8"),
     "cslstm": ("input_embedding_size=8", "encoder_size=8", "decoder_size=8", "dyn_embedding_size=8",
                "soc_conv_depth=8"),
 }

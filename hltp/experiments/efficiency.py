@@ -2,7 +2,7 @@
 
 Each variant is a KDM student against the same teacher with ``model.decoder.kind``
 (``lstm``, ``oneshot``, ``spiking``) and ``model.readout`` (``features``, ``spikes``)
-set; its row gives params, MACs, SOPs, energy and latency (seed-0 run, as in
+set, or the deployable student (``model.neuromorphic=true``, which has neither); its row gives params, MACs, SOPs, energy and latency (seed-0 run, as in
 ``complexity``) and RMSE at 1-5 s over every seed, with the AVG difference from the
 student marked when within the seed spread. The paper has no such
 table (its student has one LSTM decoder reading features).
@@ -18,17 +18,22 @@ from hltp.experiments.stats import cell
 from hltp.plots.figures import plot_rmse_horizons
 
 TITLE = "Efficiency: the student's decoder and readout variants"
-# label -> the --set items of the variant (the first row is the paper's student); every variant pins both switches, so the table means the same whatever the defaults are.
+# label -> the --set items of the variant (the first row is the paper's student); every variant pins both switches
+# (the deployable one has neither), so the table means the same whatever the defaults are.
 VARIANTS: dict[str, tuple[str, ...]] = {
     "student (LSTM decoder, feature readout)": specs.PAPER_STUDENT,
     "one-shot decoder": ("model.decoder.kind=oneshot", "model.readout=features"),
     "spiking decoder": ("model.decoder.kind=spiking", "model.readout=features"),
     "spike readout": ("model.decoder.kind=lstm", "model.readout=spikes"),
     "spiking decoder, spike readout": ("model.decoder.kind=spiking", "model.readout=spikes"),
+    # The deployable student: one all-spiking graph of NIR primitives, no Fourier feature
+    # (hltp.models.neuromorphic); decoder and readout do not apply to it.
+    "deployable (all-spiking NIR graph)": ("model.neuromorphic=true",),
 }
 # Run folders under OUT/runs/ (the names of the runs made before every variant pinned both).
 RUN_NAMES = {"one-shot decoder": "student_oneshot", "spiking decoder": "student_spiking",
-             "spike readout": "student_spikes", "spiking decoder, spike readout": "student_spiking_spikes"}
+             "spike readout": "student_spikes", "spiking decoder, spike readout": "student_spiking_spikes",
+             "deployable (all-spiking NIR graph)": "student_deployable"}
 
 
 def variant_spec(label: str) -> RunSpec:
