@@ -9,7 +9,7 @@ import pytest
 from hltp import cli
 
 ARGS = ["--minutes", "0.5", "--epochs", "1", "--cslstm-epochs", "1", "--train-samples", "64", "--no-progress"]
-MODELS = ("teacher", "student", "cslstm", "student_spiking")
+MODELS = ("teacher", "student", "cslstm", "student_spiking", "student_deployable")
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -41,6 +41,14 @@ def test_demo_writes_the_whole_product_and_reruns_from_cache(tmp_path, capsys):
         assert f"| {m} | " in report and f"{reports[m]['rmse_avg_m']:.3f}" in report
     assert "[student.onnx](student.onnx)" in report and "[energy_cslstm.json](energy_cslstm.json)" in report
     assert "student_spiking" in first  # the spike-driven student
+    nir_report = json.loads((out / "nir_student_deployable.json").read_text())
+    assert set(nir_report["parity"]) == {"norse", "snntorch"}  # both are in the test extra
+    for p in nir_report["parity"].values():
+        assert sum(p["spike_mismatches"].values()) == 0 and p["max_output_diff"] <= p["tolerance"]
+    assert "## The deployable student on other simulators" in report and "| norse | " in report
+    int8 = json.loads((out / "eval_student_deployable_int8.json").read_text())
+    assert int8["fixed_point"] == "int8" and int8["samples"] == reports["cv"]["samples"]
+    assert f"| student_deployable_int8 | - | " in report
     ckpt = (out / "student" / "checkpoint.pt").read_bytes()
     onnx = (out / "student.onnx").stat().st_mtime_ns
 
@@ -48,7 +56,7 @@ def test_demo_writes_the_whole_product_and_reruns_from_cache(tmp_path, capsys):
     second = capsys.readouterr().out
     assert "cache hit" in second and "reusing" in second and "resuming" not in second
     for step in ("teacher: done", "student: done", "cslstm: done", "evaluation student: done",
-                 "export student: done", "energy and latency cslstm: done"):
+                 "export student: done", "energy and latency cslstm: done", "NIR student_deployable: done"):
         assert step in second
     assert (out / "student" / "checkpoint.pt").read_bytes() == ckpt  # finished runs are not retrained
     assert (out / "student.onnx").stat().st_mtime_ns == onnx

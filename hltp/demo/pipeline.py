@@ -1,16 +1,22 @@
 """The end-to-end demo: the whole product on simulated traffic in a few minutes on a CPU.
 
 simulate -> prepare -> train teacher, KDM student (the default, efficient one: one-shot
-decoder), CS-LSTM and the spike-driven student (spiking decoder reading the FA-SNN's spikes)
--> evaluate against constant velocity -> export the student
-to ONNX (sequence and streaming graphs, verified with onnxruntime) -> energy and latency
-of every model -> plots -> REPORT.md. Everything is written under one folder::
+decoder), CS-LSTM, the spike-driven student (spiking decoder reading the FA-SNN's spikes)
+and the deployable student (one all-spiking graph, ``model.neuromorphic=true``)
+-> evaluate against constant velocity (the deployable student in float and int8 fixed
+point too) -> export the student to ONNX (sequence and streaming graphs, verified with
+onnxruntime) and the deployable student to NIR (run in norse and snntorch where
+installed) -> energy and latency of every model -> plots -> REPORT.md. Everything is
+written under one folder::
 
     DIR/demo.json                     the demo's options (a rerun must use the same ones)
     DIR/sim/  DIR/data/               simulated NGSIM raw recording; prepared samples (cache hit on rerun)
-    DIR/teacher/ DIR/student/ DIR/cslstm/ DIR/student_spiking/   training runs (a rerun finds them done, or resumes them)
+    DIR/teacher/ DIR/student/ DIR/cslstm/ DIR/student_spiking/ DIR/student_deployable/
+                                      training runs (a rerun finds them done, or resumes them)
     DIR/eval_<model>.json             test-split reports, constant velocity included
     DIR/student.onnx, student_step.onnx, export_*.json   the exported student and its parity checks
+    DIR/student_deployable.nir, student_deployable_io.npz, nir_student_deployable.json
+                                      the deployable student's NIR graph, reference I/O, parity
     DIR/energy_<model>.json, bench_<model>.json           operation counts, energy, latency
     DIR/modes.png, heatmap_*.png, rmse_horizon.png, training_curves.png, kdm_curves.png (+ .svg)
     DIR/REPORT.md                     one table of every model, then links to every file
@@ -28,7 +34,7 @@ full-size models (the README's US-101 tables).
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -36,6 +42,7 @@ from hltp.training import checkpoint as ck
 from hltp.data.prepare import PrepareConfig, prepare
 from hltp.data.simulate.config import SimulationConfig
 from hltp.data.simulate.output import simulate_to_folder
+from hltp.demo.deploy import export_deployable, parity_lines
 from hltp.demo.options import DemoConfig
 from hltp.demo.steps import export_student, measure_models, write_report
 from hltp.errors import UserError
@@ -61,6 +68,8 @@ DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
 }
 # The spike-driven student: spikes carry between its layers, so it makes synaptic operations.
 SPIKING_STUDENT = {"decoder.kind": "spiking", "readout": "spikes"}
+# The deployable student: the whole forward one graph of NIR primitives (hltp.models.neuromorphic).
+DEPLOYABLE_STUDENT = {"neuromorphic": True, "neuromorphic_hidden": 32}
 DEMO_MEASURE = MeasureConfig(energy_samples=64, backends=("eager", "onnxruntime"), warmup=3, repeats=20,
                              throughput_repeats=2)
 
@@ -146,16 +155,23 @@ def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = 
     _train("cslstm", "cslstm", cfg, data, runs["cslstm"], None, {}, log)
     runs["student_spiking"] = out / "student_spiking"
     _train("student_spiking", "student", cfg, data, runs["student_spiking"], runs["teacher"], SPIKING_STUDENT, log)
+    runs["student_deployable"] = out / "student_deployable"
+    _train("student_deployable", "student", cfg, data, runs["student_deployable"], runs["teacher"],
+           DEPLOYABLE_STUDENT, log)
 
     ecfg = EvalConfig(progress=cfg.progress, max_samples=cfg.max_eval_samples, seed=cfg.seed)
     evals = {name: _evaluate(out, name, run, data, ecfg, log) for name, run in runs.items()}
+    evals["student_deployable_int8"] = _evaluate(out, "student_deployable_int8", runs["student_deployable"], data,
+                                                 replace(ecfg, fixed_point="int8"), log)
     evals["cv"] = _evaluate(out, "cv", None, data, ecfg, log)
     exports = export_student(runs["student"], data, out, log)
+    deployed = export_deployable(runs["student_deployable"], data, out, log)
     measured = measure_models(runs, data, out, DEMO_MEASURE, log)
     plots = plot_runs(list(runs.values()), data, out, PlotConfig(samples=3, seed=cfg.seed), reports=evals)
     log(f"plots: {len(plots)} figures (PNG and SVG) in {out}")
     files = [*(out / f"eval_{n}.json" for n in evals), *(Path(e["path"]) for e in exports.values()),
              *(out / f"export_{n}.json" for n in exports),
+             Path(deployed["path"]), Path(deployed["reference_io"]), out / "nir_student_deployable.json",
              *(out / f"{k}_{n}.json" for n in measured for k in ("energy", "bench")),
              *(f for p in plots for f in (p, p.with_suffix(".svg"))),
              *(run / n for run in runs.values() for n in (ck.CONFIG_NAME, ck.METRICS_NAME, ck.CHECKPOINT_NAME)),
@@ -165,7 +181,9 @@ def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = 
             f"for {cfg.epochs} epochs (CS-LSTM, smaller than published and with the same constant-velocity "
             f"anchor as the teacher and student: {cslstm_samples} samples for {cfg.cslstm_epochs} epochs); this "
             "shows the whole path working, not the paper's accuracy. `student` is the default student "
-            "(one-shot decoder); `student_spiking` reads the FA-SNN's spikes into a spiking decoder.")
-    report = write_report(out, evals, measured, files, note)
+            "(one-shot decoder); `student_spiking` reads the FA-SNN's spikes into a spiking decoder; "
+            "`student_deployable` is one all-spiking graph (`--set model.neuromorphic=true`), "
+            "`student_deployable_int8` the same run scored in fixed point (`hltp eval --fixed-point int8`).")
+    report = write_report(out, evals, measured, files, note, sections=parity_lines(deployed))
     log(f"report: {report}")
     return list(evals.values())

@@ -72,8 +72,9 @@ def _rmse_cells(report: dict, cv: dict) -> list[str]:
 
 
 def write_report(out: Path, evals: dict[str, dict], measured: dict[str, tuple[dict, dict]],
-                 files: list[Path], note: str) -> Path:
-    """``REPORT.md``: one table (params, MACs, SOPs, energy, latency, RMSE at 1-5 s), then every file."""
+                 files: list[Path], note: str, sections: list[str] = ()) -> Path:
+    """``REPORT.md``: one table (params, MACs, SOPs, energy, latency, RMSE at 1-5 s), the ``sections``
+    (markdown lines), then every file."""
     cv = evals["cv"]
     head = ["model", "params", "MACs/sample", "SOPs/sample", f"energy {PRESET} (nJ)", "latency b=1 (ms)",
             "1 s", "2 s", "3 s", "4 s", "5 s", "avg", "beats CV"]
@@ -84,12 +85,12 @@ def write_report(out: Path, evals: dict[str, dict], measured: dict[str, tuple[di
             backend, ms = latency_ms(bench)
             cost = [f"{energy['params']:,}", f"{energy['macs_per_sample']:,.0f}", f"{energy['sops_per_sample']:,.0f}",
                     f"{energy['energy_pj'][PRESET] / 1e3:,.1f}", f"{ms:.3f} ({backend})"]
-        else:  # constant velocity: no network
-            cost = ["0", "-", "-", "-", "-"]
+        else:  # constant velocity: no network; a run scored a second way: measured in its own row
+            cost = ["0" if report is cv else "-", "-", "-", "-", "-"]
         lines.append("| " + " | ".join([name, *cost, *_rmse_cells(report, cv)]) + " |")
     lines += ["", f"RMSE in m on the most likely predicted maneuver, {cv['samples']:,} of {cv['split_samples']:,} "
               "test samples (the same for every model). Energy prices arithmetic only (`hltp energy`); latency is "
-              "the median batch-1 call on this machine (`hltp bench`).", "", "## Files", ""]
+              "the median batch-1 call on this machine (`hltp bench`).", "", *sections, "## Files", ""]
     lines += [f"- [{p.relative_to(out)}]({p.relative_to(out)})" for p in files if p.exists()]
     path = out / "REPORT.md"
     atomic_write_text(path, "\n".join(lines) + "\n")

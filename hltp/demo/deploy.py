@@ -1,0 +1,73 @@
+"""The demo's neuromorphic step: the deployable student to NIR, run in norse and snntorch.
+
+Writes ``student_deployable.nir`` (the whole graph, :mod:`hltp_export.nir_student`),
+``student_deployable_io.npz`` (reference input and output on test samples, our
+own simulation) and ``nir_student_deployable.json`` (the parity of every importer
+that is installed against that reference). Skipped ("done") on a rerun while the
+checkpoint is unchanged.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from hltp.experiments.measure import checkpoint_stamp
+from hltp.io import atomic_write_json
+from hltp_export.nir_run import RUNNERS, parity, run_in
+from hltp_export.nir_student import export_student_nir, reference_io
+from hltp_export.runs import load_run
+from hltp_export.samples import data_batch
+
+PARITY_SAMPLES = 32
+NAME = "student_deployable"
+
+
+def export_deployable(run: Path, data: Path, out: Path, log: Callable[[str], None]) -> dict:
+    """The NIR export of the deployable student at ``run`` and its parity in each installed importer."""
+    import nir
+
+    stamp = checkpoint_stamp(run)
+    report_path = out / f"nir_{NAME}.json"
+    if report_path.exists():
+        previous = json.loads(report_path.read_text())
+        if previous.get("stamp") == stamp:
+            log(f"NIR {NAME}: done, reusing {previous['path']}")
+            return previous
+    model = load_run(run).model
+    summary = export_student_nir(model, out / f"{NAME}.nir")
+    ref = reference_io(model, data_batch(data, PARITY_SAMPLES))
+    np.savez(out / f"{NAME}_io.npz", **ref)
+    graph = nir.read(summary["path"])
+    summary["parity"] = {f: parity(ref, run_in(f, graph, ref["input"])) for f in RUNNERS
+                         if importlib.util.find_spec(f) is not None}
+    summary.update(samples=len(ref["input"][0]), reference_io=str(out / f"{NAME}_io.npz"), stamp=stamp)
+    atomic_write_json(report_path, summary)
+    for framework, p in summary["parity"].items():
+        log(f"NIR {NAME} in {framework}: {sum(p['spike_mismatches'].values())} of {p['spike_decisions']:,} spike "
+            f"decisions differ, max |output - ours| {p['max_output_diff']:.2g}")
+    if not summary["parity"]:
+        log(f"NIR {NAME}: written to {summary['path']}; neither norse nor snntorch is installed to run it")
+    return summary
+
+
+def parity_lines(summary: dict) -> list[str]:
+    """The REPORT.md section on the exported graph's parity."""
+    lines = ["## The deployable student on other simulators", "",
+             f"`{Path(summary['path']).name}` is the deployable student's whole graph "
+             f"(Affine and LIF nodes, {summary['inputs']} inputs -> LIF "
+             f"{' -> LIF '.join(map(str, summary['neurons']))} -> {summary['outputs']} outputs, "
+             f"dt = {summary['dt']:g} s); `{Path(summary['reference_io']).name}` holds its input and our "
+             f"output on {summary['samples']} test samples.", ""]
+    if not summary["parity"]:
+        return lines + ["Neither norse nor snntorch is installed here, so it was not run elsewhere.", ""]
+    lines += ["| importer | spike decisions | mismatches | max abs output difference | tolerance |",
+              "|---|---|---|---|---|"]
+    for framework, p in summary["parity"].items():
+        lines.append(f"| {framework} | {p['spike_decisions']:,} | {sum(p['spike_mismatches'].values())} | "
+                     f"{p['max_output_diff']:.2g} | {p['tolerance']:.2g} |")
+    return lines + [""]
