@@ -8,7 +8,8 @@ from pathlib import Path
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.runtime.threads import add_threads_argument, thread_info
+from hltp.cli.args import add_data_argument, add_json_argument, add_run_argument, add_threads_argument
+from hltp.runtime.threads import thread_info
 
 # The exporter (torch, onnx, onnxruntime) is imported inside run(), not here, so that
 # `hltp-export --help` does not import torch.
@@ -29,7 +30,7 @@ def register(subparsers) -> None:
             "parity fails."
         ),
     )
-    p.add_argument("run", metavar="RUN", help="run folder of 'hltp train' (or its checkpoint.pt)")
+    add_run_argument(p)
     p.add_argument("--out", required=True, metavar="FILE.onnx", help="ONNX file to write")
     p.add_argument("--opset", type=int, default=None, metavar="N",
                    help="ONNX opset, 18 or newer (default: the exporter's, 20 with torch 2.13)")
@@ -45,10 +46,9 @@ def register(subparsers) -> None:
                         "RMSE and latency (--threads, default 1) on the verification samples")
     p.add_argument("--verify", action=argparse.BooleanOptionalAction, default=False,
                    help="check the file with onnx.checker and onnxruntime against PyTorch")
-    p.add_argument("--data", default=None, metavar="DIR",
-                   help="prepared dataset for verification samples (default: the run's)")
+    add_data_argument(p, required=False, help="prepared dataset for verification samples (default: the run's)")
     p.add_argument("--samples", type=int, default=64, help="samples to verify on (default: 64)")
-    p.add_argument("--json", default=None, metavar="FILE", help="also write the report as JSON")
+    add_json_argument(p)
     add_threads_argument(p)
     p.set_defaults(func=run)
 

@@ -6,7 +6,7 @@ import argparse
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import add_data_argument, add_json_argument, add_run_argument, add_threads_argument
 
 # The exporter and timing stack (torch, onnxruntime) is imported inside bench_config() and
 # run(), not here, so that `hltp --help` does not import torch.
@@ -48,10 +48,10 @@ def register(subparsers) -> None:
             "warm-up, as median and spread over repeated calls; the thread count is recorded."
         ),
     )
-    p.add_argument("run", metavar="RUN", help="run folder of 'hltp train' (or its checkpoint.pt)")
-    p.add_argument("--data", default=None, metavar="DIR",
-                   help="prepared dataset to draw inputs from (default: the run's; else synthetic)")
-    p.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON")
+    add_run_argument(p)
+    add_data_argument(p, required=False,
+                      help="prepared dataset to draw inputs from (default: the run's; else synthetic)")
+    add_json_argument(p, help="also write the figures as JSON")
     add_bench_arguments(p)
     p.set_defaults(func=run)
 

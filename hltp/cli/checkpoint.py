@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.cli.args import add_run_argument
 from hltp.errors import UserError
 
 # The checkpoint module (torch) is imported inside run(), not here, so that `hltp --help`
@@ -26,7 +27,7 @@ def register(subparsers) -> None:
     c = sub.add_parser("convert", help="rewrite a trusted checkpoint in the current format",
                        description="Rewrite RUN/checkpoint.pt (or FILE.pt) in the current, "
                                    "weights-only loadable format, in place unless --out is given.")
-    c.add_argument("run", metavar="RUN", help="run folder of 'hltp train' (or its checkpoint.pt)")
+    add_run_argument(c)
     c.add_argument("--trust-checkpoint", action="store_true",
                    help="confirm that you trust the file: converting it unpickles it fully")
     c.add_argument("--out", metavar="FILE.pt", default=None,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.cli.args import MODEL_KINDS, add_config_argument, add_set_argument
 from hltp.config import to_dict, to_toml
 from hltp.training.run_config import SECTIONS, resolve_run
 
@@ -23,11 +24,9 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     show = sub.add_parser("show", help="print the resolved config as TOML",
                           description="Print the resolved config of KIND as TOML.")
-    # The kinds of hltp.models.registry.MODEL_KINDS (spelt out so --help needs no torch).
-    show.add_argument("kind", choices=["teacher", "student", "cslstm"], help="which model")
-    show.add_argument("--config", metavar="FILE.toml", help="TOML with [train], [model], [objective] tables")
-    show.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                      help="override one value, e.g. model.hidden=32 (repeatable)")
+    show.add_argument("kind", choices=MODEL_KINDS, help="which model")
+    add_config_argument(show, help="TOML with [train], [model], [objective] tables")
+    add_set_argument(show, help="override one value, e.g. model.hidden=32 (repeatable)")
     show.set_defaults(func=run)
 
 

@@ -6,7 +6,7 @@ import argparse
 import time
 
 from hltp.demo.options import DemoConfig
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import add_progress_argument, add_threads_argument
 
 # The pipeline (torch) is imported inside run(), not here, so that `hltp --help` does not
 # import torch; the defaults shown come from the light hltp.demo.options.
@@ -35,8 +35,7 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=d.seed, help=f"seed of everything (default {d.seed})")
     p.add_argument("--train-samples", type=int, default=d.max_train_samples,
                    help=f"training samples used per epoch, 0 = all (default {d.max_train_samples})")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
-                   help="show progress bars")
+    add_progress_argument(p)
     add_threads_argument(p)
     p.set_defaults(func=run)
 

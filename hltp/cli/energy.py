@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.cli.args import add_data_argument, add_json_argument, add_run_argument, add_split_argument
 from hltp.cli.bench import add_bench_arguments, bench_config
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
@@ -29,15 +30,14 @@ def register(subparsers) -> None:
             "latency figures."
         ),
     )
-    p.add_argument("run", metavar="RUN", help="run folder of 'hltp train' (or its checkpoint.pt)")
-    p.add_argument("--data", default=None, metavar="DIR",
-                   help="prepared dataset whose samples are counted (default: the run's)")
-    p.add_argument("--split", default="test", help="split to draw samples from (default: test)")
+    add_run_argument(p)
+    add_data_argument(p, required=False, help="prepared dataset whose samples are counted (default: the run's)")
+    add_split_argument(p, help="split to draw samples from")
     p.add_argument("--samples", type=int, default=256, help="samples to count (default: 256)")
     p.add_argument("--presets", default=",".join(PRESETS),
                    help=f"comma-separated energy presets (default: {','.join(PRESETS)})")
     p.add_argument("--table-preset", default="fp32", help="preset shown in the table (default: fp32)")
-    p.add_argument("--json", default=None, metavar="FILE", help="also write the report as JSON")
+    add_json_argument(p)
     p.add_argument("--bench", action=argparse.BooleanOptionalAction, default=False,
                    help="also time the model (see 'hltp bench')")
     add_bench_arguments(p)

@@ -6,8 +6,10 @@ import argparse
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.runtime.precision import PRECISIONS
-from hltp.runtime.threads import add_threads_argument, thread_info
+from hltp.cli.args import (add_batching_arguments, add_data_argument, add_device_argument, add_json_argument,
+                           add_precision_argument, add_progress_argument, add_run_argument, add_split_argument,
+                           add_threads_argument)
+from hltp.runtime.threads import thread_info
 
 # The evaluation stack (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.
@@ -23,25 +25,20 @@ def register(subparsers) -> None:
             "its average, minADE/minFDE over all modes, NLL and maneuver accuracy."
         ),
     )
-    p.add_argument("run", nargs="?", metavar="RUN", help="run folder written by 'hltp train'")
+    add_run_argument(p, optional=True, help="run folder written by 'hltp train'")
     p.add_argument("--baseline", choices=["cv"], help="evaluate a baseline instead of a run")
-    p.add_argument("--data", required=True, help="prepared dataset folder ('hltp prepare --out')")
-    p.add_argument("--split", default="test", help="split to score (default: test)")
+    add_data_argument(p)
+    add_split_argument(p, help="split to score")
     p.add_argument("--missing", type=float, default=None, metavar="SECONDS",
                    help="drop this many seconds of history and fill them by linear interpolation")
     p.add_argument("--half-history", action="store_true",
                    help="feed only the last 1.5 s of history (HLTP++(h))")
-    p.add_argument("--max-samples", type=int, default=0, metavar="N",
-                   help="score a seeded random subset of N samples of the split (default 0: all)")
+    add_batching_arguments(p, "score")
     p.add_argument("--seed", type=int, default=0, help="seed of the --max-samples subset (default 0)")
-    p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
-    p.add_argument("--batch-size", type=int, default=1024, metavar="N", help="samples per forward (default 1024)")
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device (default cpu)")
-    p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
-                   help="fp32 (default) or bf16: the forward under autocast; faster on GPUs and "
-                        "on CPUs with bf16 matrix units (AMX)")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
-                   help="show a progress bar")
+    add_json_argument(p)
+    add_device_argument(p)
+    add_precision_argument(p)
+    add_progress_argument(p, help="show a progress bar")
     add_threads_argument(p)
     p.set_defaults(func=run)
 

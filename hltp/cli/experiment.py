@@ -8,7 +8,8 @@ import time
 from hltp.errors import UserError
 from hltp.experiments import EXPERIMENTS
 from hltp.experiments.budget import BUDGETS, get_budget
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import (add_config_argument, add_data_argument, add_device_argument, add_progress_argument,
+                           add_threads_argument)
 
 # The experiment runner (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.
@@ -28,20 +29,18 @@ def register(subparsers) -> None:
     )
     p.add_argument("name", choices=[*EXPERIMENTS, "all"], metavar="NAME",
                    help=f"one of {', '.join(EXPERIMENTS)}, or all")
-    p.add_argument("--data", required=True, metavar="DIR", help="prepared dataset ('hltp prepare --out')")
+    add_data_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
     p.add_argument("--budget", default="cpu", choices=list(BUDGETS),
                    help="tiny: seconds (a smoke test); cpu: about an hour for all on 2 cores; "
                         "paper: the paper's recipe (default: cpu)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="train seeds 0..N-1 (default: the budget's, 2 for tiny and cpu, 3 for paper)")
-    p.add_argument("--config", default=None, metavar="F.toml",
-                   help="TOML applied to every training run (e.g. [train] device); the budget sets "
+    add_config_argument(p, help="TOML applied to every training run (e.g. [train] device); the budget sets "
                         "epochs, batch size, lr and sample counts")
-    p.add_argument("--device", default=None, choices=["cpu", "cuda"], help="training and evaluation device")
+    add_device_argument(p)
     add_threads_argument(p)
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
-                   help="show progress bars (default: off)")
+    add_progress_argument(p, default=False, help="show progress bars (default: off)")
     p.set_defaults(func=run)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from hltp.cli.args import MODEL_KINDS, add_config_argument
 from hltp.errors import UserError
 from hltp.training.run_config import resolve_section
 
@@ -21,12 +22,9 @@ def register(subparsers) -> None:
             "parameters per top-level module and in total."
         ),
     )
-    # The kinds of hltp.models.registry.MODEL_KINDS, spelt out so that registering this
-    # command does not import torch (a test keeps the two in step).
-    p.add_argument("kind", nargs="?", default="all", choices=["teacher", "student", "cslstm", "all"],
+    p.add_argument("kind", nargs="?", default="all", choices=[*MODEL_KINDS, "all"],
                    help="which model (default: all three)")
-    p.add_argument("--config", metavar="FILE.toml",
-                   help="training config whose [model] table overrides the defaults (one kind only)")
+    add_config_argument(p, help="training config whose [model] table overrides the defaults (one kind only)")
     p.set_defaults(func=run)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import add_data_argument, add_split_argument, add_threads_argument
 
 # The plotting stack (torch, matplotlib) is imported inside run(), not here, so that
 # `hltp --help` does not import torch.
@@ -25,13 +25,13 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("runs", nargs="+", metavar="RUN", help="run folders of 'hltp train'")
-    p.add_argument("--data", required=True, metavar="DIR", help="prepared dataset ('hltp prepare --out')")
+    add_data_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the figures")
     p.add_argument("--samples", type=int, default=3, help="test samples drawn per figure (default: 3)")
     p.add_argument("--eval-samples", type=int, default=2000,
                    help="test samples scored for rmse_horizon.png, 0 = all (default: 2000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sample choice (default: 0)")
-    p.add_argument("--split", default="test", help="split to draw from (default: test)")
+    add_split_argument(p, help="split to draw from")
     add_threads_argument(p)
     p.add_argument("--experiment", action="append", default=[], metavar="missing.json",
                    help="also draw the missing-data curve of this 'hltp experiment missing' JSON")

@@ -8,7 +8,8 @@ from pathlib import Path
 from hltp.errors import UserError
 from hltp.runtime.progress import progress
 from hltp.training.run_config import check_data_fits
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import (add_batching_arguments, add_data_argument, add_device_argument, add_progress_argument,
+                           add_run_argument, add_split_argument, add_threads_argument)
 
 # The model and data stack (torch, pandas) is imported inside run(), not here, so that
 # `hltp --help` does not import torch.
@@ -26,22 +27,20 @@ def register(subparsers) -> None:
             "the target's present position, x lateral, y longitudinal)."
         ),
     )
-    p.add_argument("run", metavar="RUN", help="run folder written by 'hltp train'")
-    p.add_argument("--data", required=True, metavar="DIR", help="prepared dataset folder ('hltp prepare --out')")
-    p.add_argument("--split", default="test", help="split to predict (default: test)")
+    add_run_argument(p, help="run folder written by 'hltp train'")
+    add_data_argument(p)
+    add_split_argument(p, help="split to predict")
     p.add_argument("--out", required=True, metavar="FILE.parquet|FILE.csv",
                    help="table to write (format from the suffix)")
-    p.add_argument("--max-samples", type=int, default=0, metavar="N",
-                   help="predict a seeded random subset of N samples (default 0: all)")
-    p.add_argument("--batch-size", type=int, default=1024, metavar="N", help="samples per forward (default 1024)")
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
-                   help="show a progress bar (TQDM_DISABLE=1 also turns it off)")
+    add_batching_arguments(p, "predict")
+    add_device_argument(p)
+    add_progress_argument(p, help="show a progress bar (TQDM_DISABLE=1 also turns it off)")
     add_threads_argument(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from hltp.runtime.distributed import resolve_device
     from hltp.training.checkpoint import load_model
     from hltp.data.loader import subsample
     from hltp.evaluation.evaluate import open_split
@@ -53,13 +52,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--max-samples must be >= 0, got {args.max_samples}")
     if args.batch_size < 1:
         raise UserError(f"--batch-size must be >= 1, got {args.batch_size}")
+    device = resolve_device(args.device)  # no GPU: one clear line before the model is read
     model, ckpt, model_cfg = load_model(args.run)
     manifest, samples = open_split(args.data, args.split)
     check_data_fits(manifest, model_cfg, str(args.data))
     idx = subsample(len(samples), args.max_samples, 0)
     with progress(total=len(idx), desc="predict", unit="sample", enabled=args.progress) as bar:
         table = predict_table(model, samples, list(manifest["recordings"]), split=args.split,
-                              batch_size=args.batch_size, device=args.device, indices=idx, progress=bar)
+                              batch_size=args.batch_size, device=device, indices=idx, progress=bar)
     write_table(table, args.out)
     print(f"wrote {args.out}: {table['sample'].nunique()} samples x {table['mode'].nunique()} modes "
           f"= {len(table)} rows ({ckpt['kind']}, split {args.split})")

@@ -12,7 +12,7 @@ from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
 from hltp.data.readers.options import ReadOptions
 from hltp.data.splits import parse_splits
 from hltp.errors import UserError
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import add_config_argument, add_progress_argument, add_set_argument, add_threads_argument
 
 # The preparation pipeline (torch; pandas for the readers) is imported inside build_config()
 # and run(), not here, so that `hltp --help` does not import torch; the reading flags come
@@ -56,8 +56,7 @@ def register(subparsers) -> None:
     p.add_argument("--input", required=True, nargs="+", metavar="PATH",
                    help="input files or folders")
     p.add_argument("--out", required=True, metavar="DIR", help="prepared dataset folder")
-    p.add_argument("--config", metavar="FILE.toml",
-                   help="TOML with [read], [samples], [maneuvers], [splits], [pooling] tables")
+    add_config_argument(p, help="TOML with [read], [samples], [maneuvers], [splits], [pooling] tables")
     p.add_argument("--splits", metavar="TRAIN,VAL,TEST",
                    help="percent of each recording's vehicles per split, in order of vehicle id "
                         "(default 70,10,20; 0,0,100 for a test-only set)")
@@ -79,11 +78,9 @@ def register(subparsers) -> None:
                    help="central half-angle of the visual sector per band (default 60,45,30,20)")
     p.add_argument("--peripheral-weights", metavar="W,...",
                    help="weight of agents outside the central field per band (default 0.7,0.6,0.5,0.4)")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override any config value, e.g. maneuvers.brake_ratio=0.75 (repeatable; over "
+    add_set_argument(p, help="override any config value, e.g. maneuvers.brake_ratio=0.75 (repeatable; over "
                         "--config, under the flags above)")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
-                   help="progress bars")
+    add_progress_argument(p, help="progress bars")
     _read_option_flags(p)
     add_threads_argument(p)
     p.set_defaults(func=run)
@@ -116,7 +113,7 @@ def build_config(args: argparse.Namespace):
         if getattr(args, flag) is not None:
             flags["pooling"][key] = getattr(args, flag)
     return resolve(PrepareConfig(), table=read_toml(args.config) if args.config else None,
-                   overrides=args.set, flags=flags)
+                   overrides=args.overrides, flags=flags)
 
 
 def _print_summary(manifest: dict, hit: bool) -> None:

@@ -7,7 +7,7 @@ import time
 
 from hltp.config import read_toml, resolve
 from hltp.data.simulate.config import SimulationConfig
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import add_config_argument, add_progress_argument, add_set_argument, add_threads_argument
 
 # The simulator and its writer (torch, through hltp.data.schema) are imported inside run(),
 # not here, so that `hltp --help` does not import torch.
@@ -33,13 +33,10 @@ def register(subparsers) -> None:
     p.add_argument("--name", help="file name part: trajectories-NAME.txt (default sim-seed<S>)")
     p.add_argument("--ramp", action=argparse.BooleanOptionalAction, default=None,
                    help="include the on-ramp acceleration lane (default: yes)")
-    p.add_argument("--config", metavar="FILE.toml",
-                   help="SimulationConfig values (keys as in the .summary.json 'config')")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one config value, e.g. --set drivers.truck_fraction=0.1 "
+    add_config_argument(p, help="SimulationConfig values (keys as in the .summary.json 'config')")
+    add_set_argument(p, metavar="KEY=VALUE", help="override one config value, e.g. --set drivers.truck_fraction=0.1 "
                         "(repeatable; over --config, under the flags above)")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
-                   help="show a progress bar")
+    add_progress_argument(p, help="show a progress bar")
     add_threads_argument(p)
     p.set_defaults(func=run)
 
@@ -47,7 +44,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from hltp.data.simulate.output import simulate_to_folder
 
-    cfg = resolve(SimulationConfig(), table=read_toml(args.config) if args.config else None, overrides=args.set,
+    cfg = resolve(SimulationConfig(), table=read_toml(args.config) if args.config else None, overrides=args.overrides,
                   flags={k: getattr(args, k) for k in ("minutes", "lanes", "seed", "name", "ramp")})
     start = time.perf_counter()
     path, summary_path, summary = simulate_to_folder(cfg, args.out, progress=args.progress)

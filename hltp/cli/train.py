@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
-from hltp.runtime.precision import PRECISIONS
-from hltp.runtime.threads import add_threads_argument
+from hltp.cli.args import (MODEL_KINDS, add_config_argument, add_data_argument, add_device_argument,
+                           add_precision_argument, add_progress_argument, add_set_argument, add_threads_argument)
 
 # The training stack (torch) is imported inside run(), not here, so that `hltp --help` does
 # not import torch.
@@ -23,28 +23,23 @@ def register(subparsers) -> None:
             "'torchrun --nproc-per-node N' it trains with DistributedDataParallel."
         ),
     )
-    p.add_argument("kind", choices=["teacher", "student", "cslstm"], help="what to train")
-    p.add_argument("--data", required=True, help="prepared dataset folder ('hltp prepare --out')")
+    p.add_argument("kind", choices=MODEL_KINDS, help="what to train")
+    add_data_argument(p)
     p.add_argument("--out", required=True, metavar="RUN", help="run folder to create (or resume)")
     p.add_argument("--teacher", metavar="RUN",
                    help="trained teacher run (a student needs one, unless --no-teacher)")
     p.add_argument("--no-teacher", action="store_true",
                    help="train a student alone, without distillation (the paper's HLTP++(SM))")
-    p.add_argument("--config", metavar="FILE.toml",
-                   help="TOML with [train], [model] and [objective] tables over the defaults")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one config value, e.g. train.lr=3e-4 or model.hidden=32 (repeatable)")
+    add_config_argument(p, help="TOML with [train], [model] and [objective] tables over the defaults")
+    add_set_argument(p, help="override one config value, e.g. train.lr=3e-4 or model.hidden=32 (repeatable)")
     p.add_argument("--epochs", type=int, help="number of epochs (default 10)")
     p.add_argument("--batch-size", type=int, help="global batch size (default 256)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
-    p.add_argument("--device", choices=["cpu", "cuda"], help="device (default cpu)")
-    p.add_argument("--precision", choices=list(PRECISIONS),
-                   help="fp32 (default) or bf16: forwards under autocast; faster on GPUs and "
-                        "on CPUs with bf16 matrix units (AMX)")
+    add_device_argument(p)
+    add_precision_argument(p, default=None)
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bars (default: train.progress, on); in a file or log one line "
+    add_progress_argument(p, default=None, help="progress bars (default: train.progress, on); in a file or log one line "
                         "every 10 s; TQDM_DISABLE=1 also turns them off")
     add_threads_argument(p)
     p.set_defaults(func=run)

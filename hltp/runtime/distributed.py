@@ -36,9 +36,10 @@ class DistEnv:
         return self.world > 1
 
 
-def resolve_device(requested: str, local_rank: int = 0) -> str:
-    """``"cpu"``, or ``"cuda:<local_rank>"`` when CUDA is asked for and available."""
-    if requested == "cpu":
+def resolve_device(requested: str | None, local_rank: int = 0) -> str:
+    """``"cpu"`` (also for None, ``--device``'s default), or ``"cuda:<local_rank>"`` when CUDA
+    is asked for and available."""
+    if requested is None or requested == "cpu":
         return "cpu"
     if requested.startswith("cuda"):
         if not torch.cuda.is_available():

@@ -3,7 +3,7 @@
 torch's default takes every core of the machine for each process, so two jobs
 on two cores run four busy threads that spin against each other (a small
 teacher fell from ~1,000 to 12 samples/s). Every compute command therefore
-takes ``--threads N`` (:func:`add_threads_argument`); its default,
+takes ``--threads N`` (:func:`hltp.cli.args.add_threads_argument`); its default,
 :func:`default_threads`, is the cores this process may run on
 (``os.sched_getaffinity``) that other jobs leave idle right now (their idle
 time over a tenth of a second in ``/proc/stat``; the load average where there is
@@ -108,21 +108,6 @@ def busy_cores(window_s: float = BUSY_WINDOW_S) -> float:
     if total <= 0:  # no reading, or no tick passed
         return min(float(cores), load_average())
     return cores * (1.0 - idle / total)
-
-
-def _positive(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
-    return n
-
-
-def add_threads_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--threads N`` (``args.threads``: an int >= 1, or None for the default)."""
-    parser.add_argument("--threads", type=_positive, default=None, metavar="N", help=THREADS_HELP)
 
 
 def load_average() -> float:

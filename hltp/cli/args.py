@@ -1,0 +1,102 @@
+"""The argparse options several commands share, declared once.
+
+Every command module of ``hltp`` and ``hltp-export`` adds its shared options through
+these functions, so a flag has one name, one default and one meaning everywhere;
+a command passes only the help text that says what the option means for it.
+This module imports nothing heavy: ``hltp --help`` builds every parser from it.
+
+>>> p = argparse.ArgumentParser()
+>>> add_device_argument(p); add_set_argument(p); add_progress_argument(p, default=False)
+>>> a = p.parse_args(["--set", "train.lr=1e-3", "--progress"])
+>>> a.device, a.overrides, a.progress
+(None, ['train.lr=1e-3'], True)
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from hltp.runtime.precision import PRECISIONS
+from hltp.runtime.threads import THREADS_HELP
+
+PREPARED_HELP = "prepared dataset folder ('hltp prepare --out')"
+RUN_HELP = "run folder of 'hltp train' (or its checkpoint.pt)"
+# The kinds of hltp.models.registry.MODEL_KINDS, spelt out so that --help needs no torch
+# (tests/test_cli_args.py keeps the two in step).
+MODEL_KINDS = ("teacher", "student", "cslstm")
+# --device's one default: None, read as the run config's train.device (itself "cpu") by the
+# commands that train, and as "cpu" by hltp.runtime.distributed.resolve_device elsewhere.
+DEVICE_HELP = "cpu or cuda (default: cpu; for training, the config's train.device)"
+
+
+def add_run_argument(p: argparse.ArgumentParser, *, optional: bool = False, help: str = RUN_HELP) -> None:
+    """The positional ``RUN`` (``args.run``); ``optional``: it may be left out (None)."""
+    p.add_argument("run", metavar="RUN", help=help, **({"nargs": "?"} if optional else {}))
+
+
+def add_data_argument(p: argparse.ArgumentParser, *, required: bool = True, help: str = PREPARED_HELP) -> None:
+    """``--data DIR`` (``args.data``): a prepared dataset, required or None by default."""
+    p.add_argument("--data", required=required, default=None, metavar="DIR", help=help)
+
+
+def add_config_argument(p: argparse.ArgumentParser, help: str) -> None:
+    """``--config FILE.toml`` (``args.config``, None by default)."""
+    p.add_argument("--config", default=None, metavar="FILE.toml", help=help)
+
+
+def add_set_argument(p: argparse.ArgumentParser, *, metavar: str = "SECTION.KEY=VALUE",
+                     help: str = "override one config value (repeatable; over --config)") -> None:
+    """``--set KEY=VALUE``, repeatable (``args.overrides``: the list, empty by default)."""
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar=metavar, help=help)
+
+
+def add_progress_argument(p: argparse.ArgumentParser, *, default: bool | None = True,
+                          help: str = "show progress bars") -> None:
+    """``--progress/--no-progress`` (``args.progress``); None leaves it to the config."""
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=default, help=help)
+
+
+def add_device_argument(p: argparse.ArgumentParser) -> None:
+    """``--device {cpu,cuda}`` (``args.device``, None by default: see :data:`DEVICE_HELP`)."""
+    p.add_argument("--device", default=None, choices=["cpu", "cuda"], help=DEVICE_HELP)
+
+
+def add_precision_argument(p: argparse.ArgumentParser, *, default: str | None = "fp32") -> None:
+    """``--precision {fp32,bf16}`` (``args.precision``); None leaves it to the config."""
+    p.add_argument("--precision", default=default, choices=list(PRECISIONS),
+                   help="fp32 (default) or bf16: forwards under autocast; faster on GPUs and "
+                        "on CPUs with bf16 matrix units (AMX)")
+
+
+def add_split_argument(p: argparse.ArgumentParser, help: str) -> None:
+    """``--split NAME`` (``args.split``, ``test`` by default)."""
+    p.add_argument("--split", default="test", help=f"{help} (default: test)")
+
+
+def add_json_argument(p: argparse.ArgumentParser, help: str = "also write the report as JSON") -> None:
+    """``--json FILE`` (``args.json``, None by default)."""
+    p.add_argument("--json", default=None, metavar="FILE", help=help)
+
+
+def add_batching_arguments(p: argparse.ArgumentParser, verb: str) -> None:
+    """``--max-samples N`` (0: all) and ``--batch-size N`` (1024) of the commands that run a
+    model over a split; ``verb`` says what the subset is for (``score``, ``predict``)."""
+    p.add_argument("--max-samples", type=int, default=0, metavar="N",
+                   help=f"{verb} a seeded random subset of N samples of the split (default 0: all)")
+    p.add_argument("--batch-size", type=int, default=1024, metavar="N", help="samples per forward (default 1024)")
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
+def add_threads_argument(p: argparse.ArgumentParser) -> None:
+    """``--threads N`` (``args.threads``: an int >= 1, or None for the idle cores), which
+    :func:`hltp.cli.run_command` applies before the command runs."""
+    p.add_argument("--threads", type=_positive, default=None, metavar="N", help=THREADS_HELP)
