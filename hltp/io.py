@@ -1,4 +1,4 @@
-"""Atomic file writes: a reader never sees a half-written file.
+"""Atomic file writes (a reader never sees a half-written file), and the JSON records built on them.
 
 Each writer writes to a temporary file in the destination folder, flushes it to
 disk and renames it over the destination (``os.replace`` is atomic on POSIX and
@@ -14,7 +14,9 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import IO, Any, Iterator
+from typing import IO, Any, Callable, Iterator
+
+from hltp.errors import UserError
 
 
 @contextlib.contextmanager
@@ -85,3 +87,47 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
 
     with atomic_open(path, "wb") as f:
         torch.save(obj, f)
+
+
+def cached_json(path: str | os.PathLike, key: str, value: Any,
+                compute: Callable[[], dict[str, Any]]) -> tuple[dict[str, Any], bool]:
+    """``(report, reused)``: the JSON report at ``path`` when its ``key`` entry equals
+    ``value`` (what the report was made from), else ``compute()``'s, stored with it.
+
+    >>> import tempfile, pathlib
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "r.json"
+    >>> cached_json(f, "stamp", 1, lambda: {"rmse": 2.0})
+    ({'rmse': 2.0, 'stamp': 1}, False)
+    >>> cached_json(f, "stamp", 1, lambda: {"rmse": 9.0})[1], cached_json(f, "stamp", 2, lambda: {"rmse": 3.0})
+    (True, ({'rmse': 3.0, 'stamp': 2}, False))
+    """
+    path = Path(path)
+    if path.exists():
+        report = json.loads(path.read_text())
+        if report.get(key) == json.loads(json.dumps(value)):  # as it reads back: tuples are lists
+            return report, True
+    report = {**compute(), key: value}
+    atomic_write_json(path, report)
+    return report, False
+
+
+def claim_folder(folder: str | os.PathLike, marker: str, settings: dict[str, Any], what: str) -> None:
+    """Make ``folder`` hold ``what`` made with ``settings`` (recorded in ``folder/marker``).
+
+    A folder whose marker records other settings, or a non-empty folder without the marker
+    (made by something else), is refused with a :class:`~hltp.errors.UserError`, so a rerun
+    never mixes its outputs with another's.
+    """
+    folder = Path(folder)
+    path = folder / marker
+    if path.exists():
+        try:
+            previous = json.loads(path.read_text())
+        except ValueError:
+            raise UserError(f"{path}: unreadable; remove {folder} or choose another --out") from None
+        if previous != json.loads(json.dumps(settings)):
+            raise UserError(f"{folder}: holds {what} made with other options ({previous}); "
+                            "rerun with those or choose another --out")
+    elif folder.exists() and any(folder.iterdir()):
+        raise UserError(f"{folder}: exists and is not {what} folder (no {marker}); choose another --out")
+    atomic_write_json(path, settings)

@@ -27,7 +27,6 @@ full-size models (the README's US-101 tables).
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
@@ -38,13 +37,12 @@ from hltp.data.simulate.config import SimulationConfig
 from hltp.data.simulate.output import simulate_to_folder
 from hltp.demo.options import DemoConfig
 from hltp.demo.steps import export_student, measure_models, write_report
-from hltp.errors import UserError
 from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import MeasureConfig
 from hltp.experiments.measure import checkpoint_stamp
-from hltp.io import atomic_write_json
+from hltp.io import cached_json, claim_folder
 from hltp.plots.runs import PlotConfig, plot_runs
-from hltp.training.runs import TrainRequest, train
+from hltp.training.runs import TrainRequest, train_or_reuse
 
 # Small model sizes for a CPU demo; the defaults are the paper's (teacher 453 K, student 127 K).
 DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
@@ -87,14 +85,9 @@ def _train(name: str, kind: str, cfg: DemoConfig, data: Path, run: Path, teacher
                  "train.progress": cfg.progress, "train.lr": cfg.lr}
     if kind == "cslstm":
         overrides["objective.loss.pretrain_epochs"] = cfg.cslstm_pretrain_epochs
-    status = "training"
-    if (run / ck.CHECKPOINT_NAME).exists():
-        status = "done, reusing" if ck.load_checkpoint(run).get("finished") else "resuming"
-    log(f"{name}: {status} {run} ({epochs} epochs on {samples or 'all'} training samples)")
-    if status != "done, reusing":
-        train(TrainRequest(kind=kind, data=str(data), out=str(run), teacher=str(teacher) if teacher else None,
-                           overrides=overrides, epochs=epochs, batch_size=cfg.batch_size, seed=cfg.seed,
-                           resume=status == "resuming"))
+    train_or_reuse(TrainRequest(kind=kind, data=str(data), out=str(run), teacher=str(teacher) if teacher else None,
+                                overrides=overrides, epochs=epochs, batch_size=cfg.batch_size, seed=cfg.seed),
+                   label=name, log=log, note=f" ({epochs} epochs on {samples or 'all'} training samples)")
 
 
 def _evaluate(out: Path, name: str, run: Path | None, data: Path, ecfg: EvalConfig,
@@ -102,37 +95,17 @@ def _evaluate(out: Path, name: str, run: Path | None, data: Path, ecfg: EvalConf
     """The test report of ``run`` (constant velocity for ``None``), reused while its checkpoint is unchanged."""
     path = out / f"eval_{name}.json"
     stamp = checkpoint_stamp(run) if run else {"baseline": "cv"}
-    if path.exists():
-        report = json.loads(path.read_text())
-        if report.get("stamp") == stamp:
-            log(f"evaluation {name}: done, reusing {path}")
-            return report
-    report = evaluate_run(run, data, ecfg) if run else evaluate_baseline("cv", data, ecfg)
-    report.update(model=name, stamp=stamp)
-    atomic_write_json(path, report)
-    log(f"evaluation {name}: {report['rmse_avg_m']:.3f} m average RMSE on {report['samples']:,} test samples")
+    report, reused = cached_json(path, "stamp", stamp, lambda: {
+        **(evaluate_run(run, data, ecfg) if run else evaluate_baseline("cv", data, ecfg)), "model": name})
+    log(f"evaluation {name}: done, reusing {path}" if reused else
+        f"evaluation {name}: {report['rmse_avg_m']:.3f} m average RMSE on {report['samples']:,} test samples")
     return report
-
-
-def _check_folder(out: Path, settings: dict) -> None:
-    marker = out / "demo.json"
-    if marker.exists():
-        try:
-            previous = json.loads(marker.read_text())
-        except ValueError:
-            raise UserError(f"{marker}: unreadable; remove {out} or choose another --out") from None
-        if previous != settings:
-            raise UserError(f"{out}: holds a demo made with other options ({previous}); "
-                            "rerun with those options or choose another --out")
-    elif out.exists() and any(out.iterdir()):
-        raise UserError(f"{out}: exists and is not a demo folder; choose another --out")
-    atomic_write_json(marker, settings)
 
 
 def run_demo(out_dir: str | Path, cfg: DemoConfig, log: Callable[[str], None] = print) -> list[dict]:
     """Run (or finish) the demo in ``out_dir``; returns the evaluation reports (constant velocity last)."""
     out = Path(out_dir)
-    _check_folder(out, {k: v for k, v in asdict(cfg).items() if k != "progress"})
+    claim_folder(out, "demo.json", {k: v for k, v in asdict(cfg).items() if k != "progress"}, "a demo")
     _simulate(cfg, out / "sim", log)
     data = out / "data"
     result = prepare("ngsim", [str(out / "sim")], data, PrepareConfig(), progress=cfg.progress,

@@ -22,14 +22,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 from hltp.training import checkpoint as ck
-from hltp.errors import UserError
 from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import Budget
-from hltp.io import atomic_write_json
-from hltp.training.runs import TrainRequest, open_data, train
-
-
-STATUS_VERB = {"trained": "training", "resumed": "resuming", "done": "done, reusing"}
+from hltp.io import cached_json, claim_folder
+from hltp.training.runs import TrainRequest, open_data, train_argv, train_or_reuse
 
 
 @dataclass(frozen=True)
@@ -65,14 +61,8 @@ class Runner:
         self._check_folder()
 
     def _check_folder(self) -> None:
-        marker = self.out / "experiment.json"
-        settings = json.loads(json.dumps({"budget": asdict(self.budget), "data_hash": self.data_hash}))
-        if marker.exists():
-            previous = json.loads(marker.read_text())
-            if previous != settings:
-                raise UserError(f"{self.out}: holds experiments of budget {previous['budget']['name']!r} on "
-                                f"data {previous['data_hash']}; rerun with those or choose another --out")
-        atomic_write_json(marker, settings)
+        claim_folder(self.out, "experiment.json", {"budget": asdict(self.budget), "data_hash": self.data_hash},
+                     "an experiment")
 
     def start_experiment(self) -> None:
         self.commands, self._done = [], set()
@@ -81,48 +71,28 @@ class Runner:
     def run_dir(self, spec: RunSpec, seed: int) -> Path:
         return self.out / "runs" / spec.name / f"seed{seed}"
 
-    def train_command(self, spec: RunSpec, seed: int) -> list[str]:
-        """The exact ``hltp train`` argv of ``spec`` at ``seed`` under this budget."""
+    def train_request(self, spec: RunSpec, seed: int) -> TrainRequest:
+        """The training run of ``spec`` at ``seed`` under this budget."""
         b = self.budget
-        argv = ["hltp", "train", spec.kind, "--data", str(self.data), "--out", str(self.run_dir(spec, seed)),
-                "--epochs", str(b.epochs), "--batch-size", str(b.batch_size), "--seed", str(seed)]
-        if spec.teacher is not None:
-            argv += ["--teacher", str(self.run_dir(spec.teacher, seed))]
-        if spec.alone:
-            argv.append("--no-teacher")
-        if self.config_file:
-            argv += ["--config", self.config_file]
-        if self.device:
-            argv += ["--device", self.device]
-        for item in [*b.train_overrides(spec.kind), *spec.overrides, f"train.progress={self.progress}"]:
-            argv += ["--set", item]
-        return argv
+        teacher = self.run_dir(spec.teacher, seed) if spec.teacher is not None else None
+        return TrainRequest(kind=spec.kind, data=str(self.data), out=str(self.run_dir(spec, seed)),
+                            teacher=str(teacher) if teacher else None, alone=spec.alone,
+                            config_file=self.config_file, device=self.device, epochs=b.epochs,
+                            batch_size=b.batch_size, seed=seed,
+                            overrides=[*b.train_overrides(spec.kind), *spec.overrides,
+                                       f"train.progress={self.progress}"])
 
     def train(self, spec: RunSpec, seed: int) -> Path:
         """Train ``spec`` at ``seed`` (its teacher first), or reuse or resume it; its run folder."""
         run = self.run_dir(spec, seed)
         if (spec.name, seed) in self._done:
             return run
-        teacher = self.train(spec.teacher, seed) if spec.teacher is not None else None
-        argv = self.train_command(spec, seed)
-        record = run / "experiment_run.json"
-        if record.exists() and json.loads(record.read_text())["command"] != argv:
-            raise UserError(f"{run}: was trained by another command ({record}); remove it or choose another --out")
-        status = "trained"
-        if (run / ck.CHECKPOINT_NAME).exists():
-            ckpt = ck.load_checkpoint(run, expected_kind=spec.kind)
-            status = "done" if ckpt.get("finished") else "resumed"
-        self.log(f"{spec.name} seed {seed}: {STATUS_VERB[status]} {run}")
-        if status != "done":
-            run.mkdir(parents=True, exist_ok=True)
-            atomic_write_json(record, {"command": argv})
-            sets = argv[argv.index("--set"):][1::2]
-            train(TrainRequest(kind=spec.kind, data=str(self.data), out=str(run),
-                               teacher=str(teacher) if teacher else None, alone=spec.alone,
-                               config_file=self.config_file, overrides=sets, epochs=self.budget.epochs,
-                               batch_size=self.budget.batch_size, seed=seed, device=self.device,
-                               resume=status == "resumed"))
-        self.commands.append({"run": spec.name, "seed": seed, "status": status, "command": shlex.join(argv),
+        if spec.teacher is not None:
+            self.train(spec.teacher, seed)
+        req = self.train_request(spec, seed)
+        status = train_or_reuse(req, label=f"{spec.name} seed {seed}", log=self.log, record="experiment_run.json")
+        self.commands.append({"run": spec.name, "seed": seed, "status": status,
+                              "command": shlex.join(train_argv(req)),
                               "config": json.loads((run / ck.CONFIG_NAME).read_text())})
         self._done.add((spec.name, seed))
         return run
@@ -134,15 +104,7 @@ class Runner:
                           progress=self.progress, max_samples=self.budget.max_eval_samples, seed=0)
 
     def _cached(self, name: str, request: dict[str, Any], compute: Callable[[], dict]) -> dict:
-        path = self.out / "evals" / f"{name}.json"
-        if path.exists():
-            report = json.loads(path.read_text())
-            if report.get("request") == request:
-                return report
-        report = compute()
-        report["request"] = request
-        atomic_write_json(path, report)
-        return report
+        return cached_json(self.out / "evals" / f"{name}.json", "request", request, compute)[0]
 
     def evaluate(self, spec: RunSpec, seed: int, *, missing_s: float | None = None,
                  half_history: bool = False) -> dict:

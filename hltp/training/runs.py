@@ -10,20 +10,22 @@ objectives of :mod:`hltp.training.registry`); ``data`` anything with
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, Callable, Mapping
 
 import torch
 from torch import nn
 
 from hltp.training import checkpoint as ck
 from hltp.training import registry as objective_registry
-from hltp.config import Overrides, from_dict, to_dict
+from hltp.config import Overrides, from_dict, resolve, to_dict
 from hltp.data.dataset import open_prepared
 from hltp.runtime.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
+from hltp.io import atomic_write_json
 from hltp.runtime.precision import check_precision
 from hltp.training.run_config import RunConfig, check_data_fits, resolve_run, run_relative, stored_path
 from hltp.training.teacher_cache import taught_split, teacher_hash
@@ -66,6 +68,16 @@ class TrainRequest:
     progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
     threads: int | None = None  # torch threads (hltp.runtime.threads.apply_threads); None: as they are
     precision: str | None = None  # fp32 or bf16 (hltp.runtime.precision)
+
+
+# The [train] values a request's flags set (None: not given); a resume takes only
+# RESUME_FLAGS, which change how the run goes on, never what it learns.
+TRAIN_FLAGS = ("epochs", "batch_size", "seed", "device", "progress", "threads", "precision")
+RESUME_FLAGS = ("epochs", "device", "progress", "threads", "precision")
+
+
+def _flags(req: TrainRequest) -> dict[str, Any]:
+    return {name: getattr(req, name) for name in TRAIN_FLAGS}
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -136,24 +148,16 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     if req.resume:
         resume_ckpt = ck.load_checkpoint(out, expected_kind=req.kind, role="--resume")
         cfg = RunConfig.from_dict(resume_ckpt["config"])
-        if req.epochs is not None:
-            cfg.train.epochs = req.epochs
-        if req.device is not None:
-            cfg.train.device = req.device
-        if req.progress is not None:
-            cfg.train.progress = req.progress
-        cfg.train.threads = req.threads or 0  # this machine's, not the saved run's
-        if req.precision is not None:
-            cfg.train.precision = req.precision
+        # threads are this machine's, not the saved run's (0: the default)
+        resumed = {k: v for k, v in _flags(req).items() if k in RESUME_FLAGS} | {"threads": req.threads or 0}
+        cfg.train = resolve(cfg.train, flags=resumed, prefix="train.")
         model_cfg = from_dict(type(registry.default_config(req.kind)), cfg.model)
         objective_cfg = from_dict(type(registry.default_objective_config(req.kind)), cfg.objective)
         teacher_run = stored_path(cfg.teacher.get("run"), out)
         alone = bool(cfg.teacher.get("alone", False))
     else:
-        flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device,
-                 "progress": req.progress, "threads": req.threads, "precision": req.precision}
         train_cfg, model_cfg, objective_cfg = resolve_run(registry, req.kind, req.config_file,
-                                                          req.overrides, flags)
+                                                          req.overrides, _flags(req))
         teacher_run, alone = req.teacher, req.alone
         if teacher_run:
             teacher_entry = {"run": run_relative(teacher_run, out)}
@@ -206,3 +210,61 @@ def train(req: TrainRequest, **kwargs) -> list[dict[str, Any]]:
         raise
     shutdown(env)
     return history
+
+
+# The status of a run folder, and how train_or_reuse says it.
+STATUS_VERB = {"trained": "training", "resumed": "resuming", "done": "done, reusing"}
+
+
+def run_status(out: str | Path, kind: str) -> str:
+    """``"done"`` (a finished checkpoint of ``kind``), ``"resumed"`` (an unfinished one) or
+    ``"trained"`` (none yet) for the run folder ``out``."""
+    if not (Path(out) / ck.CHECKPOINT_NAME).exists():
+        return "trained"
+    return "done" if ck.load_checkpoint(out, expected_kind=kind).get("finished") else "resumed"
+
+
+def train_argv(req: TrainRequest) -> list[str]:
+    """The ``hltp train`` command line of ``req`` (``--threads``, this machine's, left out).
+
+    >>> train_argv(TrainRequest("student", "d", "r", alone=True, epochs=2, overrides=["model.hidden=8"]))
+    ['hltp', 'train', 'student', '--data', 'd', '--out', 'r', '--epochs', '2', '--no-teacher', '--set', 'model.hidden=8']
+    """
+    argv = ["hltp", "train", req.kind, "--data", str(req.data), "--out", str(req.out)]
+    for flag, value in (("--epochs", req.epochs), ("--batch-size", req.batch_size), ("--seed", req.seed),
+                        ("--teacher", req.teacher)):
+        argv += [] if value is None else [flag, str(value)]
+    argv += ["--no-teacher"] if req.alone else []
+    for flag, value in (("--config", req.config_file), ("--device", req.device), ("--precision", req.precision)):
+        argv += [flag, str(value)] if value else []
+    argv += [] if req.progress is None else ["--progress" if req.progress else "--no-progress"]
+    items = req.overrides
+    if isinstance(items, Mapping):  # typed values: written as --set parses them back
+        items = [f"{k}={v}" for k, v in items.items()]
+    for item in [items] if isinstance(items, str) else items:
+        argv += ["--set", item]
+    return argv
+
+
+def train_or_reuse(req: TrainRequest, *, label: str, log: Callable[[str], None] = print, note: str = "",
+                   record: str | None = None, **kwargs) -> str:
+    """Train ``req``, resume it from the checkpoint a killed start left, or reuse it when
+    finished; logs ``LABEL: training|resuming|done, reusing OUT NOTE`` and returns the
+    :func:`run_status` it found (``req.resume`` is decided here).
+
+    ``record``: a file name in the run folder holding the run's :func:`train_argv`; a
+    folder whose record names another command is refused, so a rerun never mixes two
+    runs. ``kwargs`` go to :func:`train` (``registry``, ``data``, ``env``).
+    """
+    out = Path(req.out)
+    argv = train_argv(replace(req, resume=False))
+    if record and (out / record).exists() and json.loads((out / record).read_text())["command"] != argv:
+        raise UserError(f"{out}: was trained by another command ({out / record}); "
+                        "remove it or choose another --out")
+    status = run_status(out, req.kind)
+    log(f"{label}: {STATUS_VERB[status]} {out}{note}")
+    if status != "done":
+        if record:
+            atomic_write_json(out / record, {"command": argv})
+        train(replace(req, resume=status == "resumed"), **kwargs)
+    return status
