@@ -12,10 +12,12 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 
 from hltp.cli import main
 from hltp.experiments import paper
 from hltp.experiments.specs import PAPER_STUDENT
+from hltp.runtime.machine import format_stamp
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 TINY = ["--budget", "tiny", "--seeds", "2"]
@@ -72,6 +74,10 @@ def test_comparison_table_rows_columns_records_and_reuse(tiny, capsys):
     assert [r["model"] for r in rows] == models and "avg_std" in rows[0]
     md = (out / "comparison.md").read_text()
     assert "| student, HLTP++ (KDM) |" in md and "hltp train student" in md
+    # Stamped with the machine: the .md's caption line is the .json's record, formatted.
+    machine = result["machine"]
+    assert machine["torch"] == torch.__version__.split("+")[0] and machine["threads"] == 1
+    assert f"Machine: {format_stamp(machine)}." in md.splitlines()
     assert (out / "comparison_rmse.png").read_bytes()[:8] == PNG and (out / "comparison_rmse.svg").exists()
     assert "teacher seed 0: training" in printed
 

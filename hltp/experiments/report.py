@@ -4,7 +4,8 @@ An experiment returns an :class:`ExperimentResult`: markdown tables in the
 paper's layout, flat rows (one dict per table row, the CSV and JSON body),
 notes and its plots. :func:`write_result` adds how the numbers were made (the
 runner's record: budget, seeds, data hash, every ``hltp train`` command and
-resolved config) and writes the three files atomically.
+resolved config) and the machine it ran on (:func:`hltp.runtime.machine.machine_stamp`:
+CPU, torch, threads, commit), and writes the three files atomically.
 
 >>> t = Table(["model", "avg"], [["cv", "3.9"]])
 >>> print(t.markdown())
@@ -23,6 +24,7 @@ from typing import Any, Sequence
 
 from hltp.experiments.stats import WITHIN_MARK, mean_std, within_spread
 from hltp.io import atomic_write_json, atomic_write_text, csv_text
+from hltp.runtime.machine import format_stamp, machine_stamp
 
 HORIZONS = ("1s", "2s", "3s", "4s", "5s")
 RMSE_COLUMNS = (*HORIZONS, "avg")
@@ -86,15 +88,21 @@ def spread_legend(seeds: int) -> str:
             "reference row within the seed spread (|Δ mean| ≤ sqrt(std_a² + std_b²)): not a result.")
 
 
-def write_result(out: Path, result: ExperimentResult, record: dict[str, Any], argv: list[str]) -> list[Path]:
-    """Write ``NAME.md``, ``NAME.csv`` and ``NAME.json`` of ``result`` under ``out``."""
+def write_result(out: Path, result: ExperimentResult, record: dict[str, Any], argv: list[str],
+                 machine: dict[str, Any] | None = None) -> list[Path]:
+    """Write ``NAME.md``, ``NAME.csv`` and ``NAME.json`` of ``result`` under ``out``.
+
+    ``machine`` (default: :func:`machine_stamp` of this process) is written as the ``.md``'s
+    "Machine:" line and the ``.json``'s ``"machine"``: a latency means nothing without it.
+    """
     b, data = record["budget"], record["data"]
+    machine = machine if machine is not None else machine_stamp()
     lines = [f"# {result.title}", "",
              f"Budget `{b['name']}` ({b['epochs']} epochs on {b['max_train_samples'] or 'all'} training "
              f"samples per epoch, batch {b['batch_size']}, lr {b['lr']:g}); seeds {record['seeds']}; "
              f"data `{data['dir']}` (hash {data['hash']}), {record['eval']['max_samples'] or 'all'} of "
              f"{data['splits'].get('test', '?')} test samples scored. RMSE in m on the most likely "
-             "predicted maneuver.", ""]
+             "predicted maneuver.", "", f"Machine: {format_stamp(machine)}.", ""]
     for table in result.tables:
         lines += [table.markdown(), ""]
     lines += [note + "\n" for note in result.notes]
@@ -112,5 +120,5 @@ def write_result(out: Path, result: ExperimentResult, record: dict[str, Any], ar
         "experiment": result.name, "title": result.title,
         "command": argv, "rows": result.rows, "notes": result.notes,
         "tables": [{"caption": t.caption, "head": t.head, "rows": t.rows} for t in result.tables],
-        "plots": [p.name for p in result.plots], **record})
+        "plots": [p.name for p in result.plots], "machine": machine, **record})
     return [md, out / f"{result.name}.csv", out / f"{result.name}.json"]
