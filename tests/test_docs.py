@@ -1,0 +1,95 @@
+"""The docs run: every ```python block of docs/*.md, every relative link, the README's table.
+
+Each page's ```python blocks run in order in one namespace, in a temporary working
+directory, as tests/test_fasnn_readme.py does for fasnn/README.md; ```bash and ```text
+blocks are not run. A page whose example states a value is checked for it below.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from single_thread import one_thread  # noqa: F401 (autouse fixture)
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PAGES = sorted(DOCS.glob("*.md"))
+HEADLINE = ROOT / "results" / "ngsim-us101-excerpt-tiny" / "comparison.json"
+HEADLINE_COLUMNS = ["Model", "1 s", "2 s", "3 s", "4 s", "5 s", "AVG", "paper, NGSIM AVG"]
+LINK = re.compile(r"\]\(([^)\s]+)\)")
+
+
+def python_blocks(page: Path) -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```", page.read_text(), flags=re.S | re.M)
+
+
+# What each page's examples state; a page with python blocks and no entry here fails.
+STATED = {
+    "concepts.md": lambda s: (s["counts"] == {"teacher": 453_431, "student": 100_674, "cslstm": 194_954,
+                                              "student (paper)": 127_194}
+                              and tuple(s["pred"].traj.shape) == (4, 6, 25, 5)
+                              and [round(r, 4) for r in s["rmse"]] == [2.1213] * 5),
+    "data.md": lambda s: (s["data"].hist_steps, s["data"].fut_steps, tuple(s["batch"].hist.shape))
+    == (16, 25, (4, 16, 2)),
+}
+
+
+@pytest.mark.parametrize("page", [p for p in PAGES if python_blocks(p)], ids=lambda p: p.name)
+def test_the_python_blocks_of_a_page_run(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # examples write their files here
+    scope: dict = {"__name__": f"docs.{page.stem}"}
+    for block in python_blocks(page):
+        exec(compile(block, str(page), "exec"), scope)
+    assert page.name in STATED, f"{page.name}: say in STATED what its examples produce"
+    assert STATED[page.name](scope)
+
+
+def test_the_pages_with_examples_are_the_expected_ones() -> None:
+    with_blocks = {p.name for p in PAGES if python_blocks(p)}
+    assert set(STATED) <= with_blocks, sorted(set(STATED) - with_blocks)
+
+
+def _relative_links(page: Path) -> list[str]:
+    text = re.sub(r"^```.*?^```", "", page.read_text(), flags=re.S | re.M)  # not inside code blocks
+    return [t for t in LINK.findall(text) if not re.match(r"[a-z][a-z0-9+.-]*:|#", t)]
+
+
+@pytest.mark.parametrize("page", [ROOT / "README.md", *PAGES], ids=lambda p: p.name)
+def test_every_relative_link_points_at_a_file(page: Path) -> None:
+    missing = [t for t in _relative_links(page) if not (page.parent / t.split("#")[0]).exists()]
+    assert not missing, f"{page.relative_to(ROOT)}: links to nothing: {missing}"
+
+
+def test_the_link_check_sees_a_broken_link(tmp_path: Path) -> None:
+    page = tmp_path / "p.md"
+    page.write_text("[a](a.md) [b](https://x.org/b.md) [c](#c) [d](d.md#e)\n```bash\n[e](e.md)\n```\n")
+    (tmp_path / "a.md").write_text("")
+    assert _relative_links(page) == ["a.md", "d.md#e"]
+
+
+def headline_rows() -> list[str]:
+    """The README's headline table, made from the generated comparison.json."""
+    table = json.loads(HEADLINE.read_text())["tables"][0]
+    cols = [table["head"].index(c) for c in HEADLINE_COLUMNS]
+    rows = [[row[i] for i in cols] for row in table["rows"]]
+    return ["| " + " | ".join(r) + " |" for r in [HEADLINE_COLUMNS, *rows]]
+
+
+def test_the_readme_headline_is_the_generated_table() -> None:
+    text = (ROOT / "README.md").read_text()
+    block = text.split("<!-- headline-results -->\n")[1].split("<!-- /headline-results -->")[0]
+    lines = block.strip().splitlines()
+    assert [lines[0], *lines[2:]] == headline_rows()
+    assert lines[1] == "|" + "---|" * len(HEADLINE_COLUMNS)
+
+
+def test_the_readme_stays_short_and_keeps_its_commands() -> None:
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 150
+    for marker in ("<!-- main-command -->", "<!-- test-command -->"):
+        at = lines.index(marker)
+        assert lines[at + 1] == "```bash" and lines[at + 2].startswith("python3 -m venv .venv && ")
