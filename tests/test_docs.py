@@ -35,6 +35,8 @@ STATED = {
                               and [round(r, 4) for r in s["rmse"]] == [2.1213] * 5),
     "data.md": lambda s: (s["data"].hist_steps, s["data"].fut_steps, tuple(s["batch"].hist.shape))
     == (16, 25, (4, 16, 2)),
+    "configuration.md": lambda s: ((s["train"].lr, s["train"].epochs, s["train"].seed) == (3e-3, 4, 7)
+                                   and "lr = 0.003" in s["toml"] and (s["again_cfg"].hidden, s["same"]) == (16, True)),
 }
 
 
