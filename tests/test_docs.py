@@ -37,7 +37,20 @@ STATED = {
     == (16, 25, (4, 16, 2)),
     "configuration.md": lambda s: ((s["train"].lr, s["train"].epochs, s["train"].seed) == (3e-3, 4, 7)
                                    and "lr = 0.003" in s["toml"] and (s["again_cfg"].hidden, s["same"]) == (16, True)),
+    "experiments.md": lambda s: (s["tiny"].train_overrides("student")[:2]
+                                 == ["train.max_train_samples=48", "train.max_val_samples=16"]
+                                 and (s["paper"].epochs, s["paper"].batch_size, s["paper"].seeds) == (10, 256, 3)),
+    # After the 8th step the streaming graph's prediction is the sequence model's.
+    "deployment.md": lambda s: s["traj"].shape == (1, 6, 25, 5) and _close(s["traj"], s["student"], s["sample"]),
 }
+
+
+def _close(traj, student, sample, tol: float = 1e-4) -> bool:
+    import torch
+
+    with torch.no_grad():
+        want = student(sample).traj.numpy()
+    return float(abs(traj - want).max()) <= tol
 
 
 @pytest.mark.parametrize("page", [p for p in PAGES if python_blocks(p)], ids=lambda p: p.name)

@@ -187,7 +187,7 @@ def test_streaming_graph_is_documented_and_the_readme_snippet_runs_at_any_size(t
                      batch.agent_mask.numpy()) for t in range(8)]
     monkeypatch.chdir(tmp_path)
     scope = {"observations": observations}
-    exec(_python_block(Path(__file__).resolve().parents[1] / "docs" / "deployment.md", "student_step.onnx"), scope)
+    exec(_python_block(Path(__file__).resolve().parents[1] / "docs" / "deployment.md", 'InferenceSession("student_step.onnx")'), scope)
     assert scope["traj"].shape == (1, 6, 25, 5) and np.isfinite(scope["traj"]).all()
 
 
