@@ -10,14 +10,13 @@ checkpoint is unchanged.
 from __future__ import annotations
 
 import importlib.util
-import json
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from hltp.experiments.measure import checkpoint_stamp
-from hltp.io import atomic_write_json
+from hltp.io import cached_json
 from hltp_export.nir_run import RUNNERS, parity, run_in
 from hltp_export.nir_student import export_student_nir, reference_io
 from hltp_export.runs import load_run
@@ -27,17 +26,9 @@ PARITY_SAMPLES = 32
 NAME = "student_deployable"
 
 
-def export_deployable(run: Path, data: Path, out: Path, log: Callable[[str], None]) -> dict:
-    """The NIR export of the deployable student at ``run`` and its parity in each installed importer."""
+def _export(run: Path, data: Path, out: Path) -> dict:
     import nir
 
-    stamp = checkpoint_stamp(run)
-    report_path = out / f"nir_{NAME}.json"
-    if report_path.exists():
-        previous = json.loads(report_path.read_text())
-        if previous.get("stamp") == stamp:
-            log(f"NIR {NAME}: done, reusing {previous['path']}")
-            return previous
     model = load_run(run).model
     summary = export_student_nir(model, out / f"{NAME}.nir")
     ref = reference_io(model, data_batch(data, PARITY_SAMPLES))
@@ -45,8 +36,16 @@ def export_deployable(run: Path, data: Path, out: Path, log: Callable[[str], Non
     graph = nir.read(summary["path"])
     summary["parity"] = {f: parity(ref, run_in(f, graph, ref["input"])) for f in RUNNERS
                          if importlib.util.find_spec(f) is not None}
-    summary.update(samples=len(ref["input"][0]), reference_io=str(out / f"{NAME}_io.npz"), stamp=stamp)
-    atomic_write_json(report_path, summary)
+    return {**summary, "samples": len(ref["input"][0]), "reference_io": str(out / f"{NAME}_io.npz")}
+
+
+def export_deployable(run: Path, data: Path, out: Path, log: Callable[[str], None]) -> dict:
+    """The NIR export of the deployable student at ``run`` and its parity in each installed importer."""
+    summary, reused = cached_json(out / f"nir_{NAME}.json", "stamp", checkpoint_stamp(run),
+                                  lambda: _export(run, data, out))
+    if reused:
+        log(f"NIR {NAME}: done, reusing {summary['path']}")
+        return summary
     for framework, p in summary["parity"].items():
         log(f"NIR {NAME} in {framework}: {sum(p['spike_mismatches'].values())} of {p['spike_decisions']:,} spike "
             f"decisions differ, max |output - ours| {p['max_output_diff']:.2g}")
