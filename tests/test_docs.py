@@ -42,6 +42,11 @@ STATED = {
                                  and (s["paper"].epochs, s["paper"].batch_size, s["paper"].seeds) == (10, 256, 3)),
     # After the 8th step the streaming graph's prediction is the sequence model's.
     "deployment.md": lambda s: s["traj"].shape == (1, 6, 25, 5) and _close(s["traj"], s["student"], s["sample"]),
+    # norse and snntorch run the exported graph exactly; the host's work on norse's output is our prediction.
+    "neuromorphic.md": lambda s: (all(sum(p["spike_mismatches"].values()) == 0 and p["max_output_diff"] <= p["tolerance"]
+                                      for p in s["results"].values())
+                                  and float((s["pred"].traj - s["ours"].traj).abs().max()) <= 1e-4
+                                  and s["ref"]["output"].shape == (8, 8, 755)),
 }
 
 
