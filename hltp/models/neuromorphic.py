@@ -120,8 +120,8 @@ def host_prediction(output: Tensor, *, n_lat: int, n_lon: int, fut_steps: int, m
     >>> out = torch.zeros(4, 1, graph_outputs(3, 2, 2, True))
     >>> pred = host_prediction(out, n_lat=3, n_lon=2, fut_steps=2, multimodal=True,
     ...                        drift=torch.tensor([[0.0, 1.0]]))
-    >>> pred.traj.shape, pred.lat_prob.tolist(), pred.traj[0, 0, :, 1].tolist()
-    (torch.Size([1, 6, 2, 5]), [[0.3333333432674927, 0.3333333432674927, 0.3333333432674927]], [1.0, 2.0])
+    >>> pred.traj.shape, [round(p, 4) for p in pred.lat_prob[0].tolist()], pred.traj[0, 0, :, 1].tolist()
+    (torch.Size([1, 6, 2, 5]), [0.3333, 0.3333, 0.3333], [1.0, 2.0])
     """
     readout = output.mean(dim=0)  # (B, O): the rate readout
     b = readout.shape[0]
