@@ -107,3 +107,26 @@ def test_cli_refuses_int8_and_reference_io_for_other_students(tmp_path: Path, ca
     assert export_main(["nir", str(run), "--out", str(tmp_path / "s.nir"), "--weights", "int8"]) == 2
     assert "need the deployable student" in capsys.readouterr().err
     assert not (tmp_path / "s.nir").exists()
+
+
+def test_the_other_students_soft_reset_layer_is_pinned_where_importers_cannot_run_it() -> None:
+    """The FA-SNN layer of every other student (soft reset, a threshold per neuron, ``r = tau / dt``;
+    :func:`hltp_export.nir.to_nir`): snntorch refuses it, norse runs it with a reset to 0 and
+    without ``r``. The fix is the deployable student (``--set model.neuromorphic=true``)."""
+    import fasnn
+    from hltp_export.nir import to_nir
+
+    torch.manual_seed(0)
+    layer = fasnn.FASNN(16, 32, fourier=False)
+    with torch.no_grad():
+        layer.neuron.threshold.copy_(0.5 + torch.rand(32))
+    x = 2.0 * torch.randn(8, 64, 16, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        want = layer(x).spikes.numpy()
+    graph = to_nir(layer)
+    graph.metadata = {**graph.metadata, "dt": layer.neuron.dt}
+    with pytest.raises(AssertionError, match="v_threshold must be same for all neurons"):
+        run_in("snntorch", graph, x.numpy())
+    got = run_in("norse", graph, x.numpy())["output"]
+    assert want.mean() == pytest.approx(0.1863, abs=1e-4)
+    assert int((got != want).sum()) == 1504  # of 16,384 spike decisions: 9.2 %
