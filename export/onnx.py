@@ -44,6 +44,7 @@ from fasnn import AdaptiveLeaky
 from hltp.data.batch import TrajBatch
 from hltp_export.adapters import export_view
 from hltp_export.samples import model_hist_steps, repeat_to
+from hltp.errors import UserError
 from hltp_export.streaming import StudentStep, init_state
 
 INPUT_FIELDS = ("hist", "nbr_hist", "nbr_mask", "visual", "visual_weight", "context", "agent_mask")
@@ -182,6 +183,9 @@ def export_onnx(model: nn.Module, sample_batch: TrajBatch, path: str | Path, *, 
     batch = batch.last_steps(model_hist_steps(model, batch.hist_steps))  # the model's own history
     dim = torch.export.Dim("batch", min=1)
     start = time.perf_counter()
+    if streaming and getattr(getattr(model, "cfg", None), "neuromorphic", False):
+        raise UserError("the deployable student (model.neuromorphic=true) streams as its NIR graph, one step "
+                        "per call in norse or snntorch: hltp-export nir RUN --out F.nir")
     if streaming:
         module = StudentStep(model)
         state = init_state(model, len(batch))

@@ -130,3 +130,9 @@ def test_the_other_students_soft_reset_layer_is_pinned_where_importers_cannot_ru
     got = run_in("norse", graph, x.numpy())["output"]
     assert want.mean() == pytest.approx(0.1863, abs=1e-4)
     assert int((got != want).sum()) == 1504  # of 16,384 spike decisions: 9.2 %
+
+
+def test_streaming_onnx_of_the_deployable_student_points_at_nir(model, tmp_path: Path, capsys) -> None:
+    run = saved_run(tmp_path, model)
+    assert export_main(["onnx", str(run), "--out", str(tmp_path / "s.onnx"), "--streaming"]) == 2
+    assert "streams as its NIR graph" in capsys.readouterr().err
