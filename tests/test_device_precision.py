@@ -15,7 +15,7 @@ from hltp.evaluation.evaluate import EvalConfig, evaluate, evaluate_model
 from hltp.models.fusion import FusionConfig, FusionModule
 from hltp.models.registry import build_model, default_config
 from hltp.training.registry import build_objective
-from hltp.runtime.precision import autocast
+from hltp.runtime.precision import autocast, check_precision, cpu_has_native_bf16, run_recurrent
 from hltp.training.runs import TrainRequest, train
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
@@ -32,6 +32,40 @@ def test_autocast_runs_matmuls_in_bf16_only_when_asked():
         assert lin(x).dtype == torch.float32
 
 
+native_bf16 = pytest.mark.skipif(not cpu_has_native_bf16(),
+                                 reason="this CPU has no native bf16: the commands refuse bf16 (tested)")
+
+
+def test_bf16_on_a_cpu_without_native_bf16_is_one_line_naming_the_capability(tmp_path, capsys):
+    if cpu_has_native_bf16():
+        assert check_precision("bf16", "cpu") == "bf16"
+        return
+    capability = torch.backends.cpu.get_cpu_capability()
+    out = tmp_path / "bf16"
+    with pytest.raises(UserError, match=f"torch CPU capability {capability}.*use --precision fp32"):
+        train(TrainRequest(out=str(out), precision="bf16", **BASE), registry=tiny_registry,
+              data=tiny_registry.MemoryData())
+    assert not out.exists()
+    assert check_precision("bf16", "cuda:0") == "bf16"  # a GPU's bf16 is native
+    capsys.readouterr()
+    assert cli.main(["eval", "--baseline", "cv", "--data", str(tmp_path / "none"), "--precision", "bf16"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and capability in err
+
+
+@pytest.mark.parametrize("rnn", [torch.nn.LSTM(5, 7, batch_first=True), torch.nn.GRU(5, 7)])
+def test_recurrent_layers_under_cpu_bf16_autocast_match_fp32(rnn):
+    # A bare float32 input under autocast is what fails on a CPU without a bf16 LSTM kernel.
+    x = torch.randn(3, 4, 5)
+    full, _ = rnn(x)
+    with autocast("cpu", "bf16"):
+        half, _ = run_recurrent(rnn, x)
+    expected = torch.bfloat16 if cpu_has_native_bf16() else torch.float32
+    assert half.dtype == expected
+    torch.testing.assert_close(half.float(), full, rtol=0.02, atol=0.02 if cpu_has_native_bf16() else 1e-6)
+
+
+@native_bf16
 def test_bf16_training_records_its_precision_and_stays_finite(tmp_path):
     history = train(TrainRequest(out=str(tmp_path / "bf16"), precision="bf16", **BASE),
                     registry=tiny_registry, data=tiny_registry.MemoryData())

@@ -185,8 +185,13 @@ def test_int8_export_is_measured_against_fp32(prepared, capsys):
     q = json.loads((prepared / "q.json").read_text())["quantization"]
     assert q["samples"] == 16 and (prepared / "q.fp32.onnx").exists()
     assert q["size_bytes"]["int8"] < q["size_bytes"]["fp32"]
-    assert 0 < q["max_abs_diff_traj_mean_m"] < 1.0          # int8 noise, not a broken graph
-    assert abs(q["rmse_m"]["int8"] - q["rmse_m"]["fp32"]) < 0.5
+    assert q["max_abs_diff_traj_mean_m"] > 0  # the graph really runs int8 kernels
+    # What int8 error means is the accuracy it costs: dynamic int8 rounds each activation
+    # tensor to 1/255 of its range, a noise far below the model's own error, so the RMSE
+    # moves by a small fraction of itself; a broken graph moves it by its own size. The
+    # worst single point is no bound: how int8 kernels round differs between CPUs (VNNI or not).
+    rmse = q["rmse_m"]
+    assert abs(rmse["int8"] - rmse["fp32"]) <= 0.05 * rmse["fp32"], rmse
     assert set(q["latency_ms"]) == {"batch_1", "batch_256"}
     proto = onnx.load(str(out))
     assert "DynamicQuantizeLinear" in {n.op_type for n in proto.graph.node}

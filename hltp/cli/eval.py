@@ -6,7 +6,7 @@ import argparse
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.runtime.precision import PRECISIONS
+from hltp.runtime.precision import PRECISIONS, check_precision
 from hltp.runtime.threads import add_threads_argument, thread_info
 
 # The evaluation stack (torch) is imported inside run(), not here, so that `hltp --help`
@@ -58,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--max-samples must be >= 0 (0 scores every sample), got {args.max_samples}")
     if args.batch_size < 1:
         raise UserError(f"--batch-size must be >= 1, got {args.batch_size}")
-    resolve_device(args.device)  # no GPU: one clear line before the data is read
+    # no GPU, or bf16 on a CPU without it: one clear line before the data is read
+    check_precision(args.precision, resolve_device(args.device))
     cfg = EvalConfig(split=args.split, missing_s=args.missing, half_history=args.half_history,
                      batch_size=args.batch_size, device=args.device, precision=args.precision,
                      progress=args.progress, max_samples=args.max_samples, seed=args.seed)

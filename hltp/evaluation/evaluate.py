@@ -29,7 +29,7 @@ from hltp.errors import UserError
 from hltp.metrics import TrajectoryMetrics
 from hltp.models.constant_velocity import ConstantVelocity
 from hltp.models.summary import count_parameters
-from hltp.runtime.precision import autocast
+from hltp.runtime.precision import autocast, check_precision
 from hltp.runtime.progress import progress as progress_bar
 from hltp.training.run_config import check_data_fits, model_lengths
 
@@ -163,6 +163,7 @@ def evaluate_model(model: nn.Module, name: str, data_dir, cfg: EvalConfig, *,
                    multimodal: bool = True) -> dict:
     """Evaluate ``model`` on ``cfg.split`` of the dataset in ``data_dir``; the JSON report."""
     device = resolve_device(cfg.device)  # first: no GPU is a clear error before any work
+    check_precision(cfg.precision, device)
     manifest, samples = open_split(data_dir, cfg.split)
     model = model.to(device)
     metrics = evaluate(model, samples, batch_size=cfg.batch_size, device=device, precision=cfg.precision,

@@ -39,6 +39,7 @@ from torch import Tensor, nn
 from hltp.data.batch import GRID_CELLS, GRID_LANES, GRID_ROWS, TrajBatch
 from hltp.models.decoder import last_step, maneuver_codes
 from hltp.models.output import Prediction
+from hltp.runtime.precision import run_recurrent
 
 
 @dataclass
@@ -95,14 +96,14 @@ class CSLSTM(nn.Module):
 
     def encode_tracks(self, tracks: Tensor) -> Tensor:
         """(N, T_h, 2) -> (N, E): the encoder LSTM's last hidden state."""
-        _, (h, _) = self.enc_lstm(self.act(self.ip_emb(tracks)))  # h: (1, N, E)
+        _, (h, _) = run_recurrent(self.enc_lstm, self.act(self.ip_emb(tracks)))  # h: (1, N, E)
         return h[0]
 
     def social_encoding(self, nbr_hist: Tensor, nbr_mask: Tensor) -> Tensor:
         """(B, G, T_h, 2), (B, G) -> (B, soc_embedding_size)."""
         b = nbr_hist.shape[0]
         # Only occupied cells are encoded; empty cells stay zero, as in the original.
-        tracks = self.encode_tracks(nbr_hist[nbr_mask])  # (K, E), bf16 under autocast
+        tracks = self.encode_tracks(nbr_hist[nbr_mask])  # (K, E), bf16 under autocast where the CPU has bf16
         grid = tracks.new_zeros(b, GRID_CELLS, self.cfg.encoder_size)  # (B, G, E)
         grid[nbr_mask] = tracks
         grid = grid.view(b, GRID_LANES, GRID_ROWS, -1).permute(0, 3, 2, 1)  # (B, E, 13, 3)
@@ -113,7 +114,7 @@ class CSLSTM(nn.Module):
         """(N, D) -> (N, T_f, 5): the decoder LSTM fed ``enc`` at every future step; with
         ``drift`` (N, 2), ``k * drift`` is added to step k's mean (``velocity_anchor``)."""
         steps = enc[:, None, :].expand(-1, self.cfg.fut_steps, -1)  # (N, T_f, D)
-        h, _ = self.dec_lstm(steps)                               # (N, T_f, decoder_size)
+        h, _ = run_recurrent(self.dec_lstm, steps)                               # (N, T_f, decoder_size)
         out = gaussian_activation(self.op(h))
         if drift is None:
             return out

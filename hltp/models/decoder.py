@@ -43,6 +43,7 @@ from torch import Tensor, nn
 from hltp.models.decoder_oneshot import OneShotTrajectory
 from hltp.models.decoder_spiking import SpikingTrajectory
 from hltp.models.output import Prediction
+from hltp.runtime.precision import run_recurrent
 
 # Smallest predicted standard deviation (metres) and largest |correlation|:
 # keeps the bivariate-Gaussian NLL finite however the raw outputs drift.
@@ -185,5 +186,5 @@ class MultimodalDecoder(nn.Module):
             x = torch.cat([x.expand(b, m, -1), codes.expand(b, m, -1)], dim=-1)  # (B, M', F + K)
         m = x.shape[1]
         steps = x.reshape(b * m, 1, -1).expand(-1, self.fut_steps, -1)  # (B * M', T_f, F + K)
-        h, _ = self.lstm(steps)  # (B * M', T_f, D)
+        h, _ = run_recurrent(self.lstm, steps)  # (B * M', T_f, D)
         return self.out(h).view(b, m, self.fut_steps, 5)  # (B, M', T_f, 5)

@@ -49,6 +49,7 @@ from hltp.models.output import Prediction
 from hltp.models.predictor_config import PredictorConfig
 from hltp.models.summary import count_parameters
 from hltp.models.visual_pooling import pooled_visual
+from hltp.runtime.precision import run_recurrent
 
 VISUAL_FEATURES = 4
 ENCODING_SLOPE = 0.1  # negative slope of the encoding's leaky ReLU
@@ -120,7 +121,7 @@ class Student(nn.Module):
         b, a, t, f = visual.shape
         seq = visual.permute(2, 0, 1, 3).reshape(t, b, a * f)  # (T, B, F)
         if self.cfg.neuron == "recurrent":
-            _, last = self.rnn(seq)  # (1, B, H_r)
+            _, last = run_recurrent(self.rnn, seq)  # (1, B, H_r)
             return self.head(last[0])
         out = self.snn(seq)
         if self.cfg.readout == "features":

@@ -28,6 +28,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.runtime.precision import run_recurrent
+
 QUARTERS = 4
 
 
@@ -108,7 +110,7 @@ class TemporalEncoder(nn.Module):
         if _capturing_graph():
             # torch.export / ONNX need static shapes: run every row and pad the keys (absent
             # rows are masked, so the outputs are the same; tested).
-            h = self.lstm(F.leaky_relu(self.embed(flat), 0.1))[0][:, ends]  # (B * A, Q, D)
+            h = run_recurrent(self.lstm, F.leaky_relu(self.embed(flat), 0.1))[0][:, ends]  # (B * A, Q, D)
             h = h.view(b, a, QUARTERS, -1).transpose(1, 2).reshape(b * QUARTERS, a, -1)  # (B * Q, A, D)
             absent = (~agent_mask)[:, None].expand(b, QUARTERS, a).reshape(b * QUARTERS, a)  # (B * Q, A)
             attended, _ = self.attention(h[:, :1], h, h, key_padding_mask=absent, need_weights=False)
@@ -119,5 +121,5 @@ class TemporalEncoder(nn.Module):
         rows = run.flatten().nonzero().squeeze(1)  # (P,) present (b, a) rows
         x = F.leaky_relu(self.embed(flat[rows]), 0.1)  # (P, T, E)
         # Only the quarter ends are read, so only there does the target attend.
-        h = self.lstm(x)[0][:, ends]  # (P, Q, D)
+        h = run_recurrent(self.lstm, x)[0][:, ends]  # (P, Q, D)
         return attend_present(self.attention, h, rows, agent_mask)

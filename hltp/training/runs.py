@@ -174,7 +174,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     train_set, val_set = data.split("train"), data.split("val")
     if len(train_set) == 0:
         raise UserError(f"{req.data}: the train split is empty (prepared with --splits 0,0,100?)")
-    check_precision(cfg.train.precision)
+    check_precision(cfg.train.precision, cfg.train.device)
     if cfg.train.eval_batch_size < 1:
         raise UserError(f"train.eval_batch_size must be >= 1, got {cfg.train.eval_batch_size}")
     if cfg.train.threads:
