@@ -22,7 +22,7 @@ wall time per epoch) and writes it as ``OUT/acceptance.md`` and ``.json``.
     python benchmarks/acceptance_us101.py --out runs/acceptance   # the defaults (an fp32 teacher)
     python benchmarks/acceptance_us101.py --out runs/acceptance-bf16 --teacher-precision bf16 --threads 2
 
-The second took 27 min on this project's 2-core machine (with AMX for bf16).
+The second needs a CPU with native bf16 (AMX, AVX512-BF16; docs/performance.md) or is refused.
 
 The defaults are the budget of the README's table: 3 epochs over all training
 samples, batch 64 at lr 2e-3 (more steps than the paper's batch 256 at 1e-3 in
@@ -40,9 +40,11 @@ from pathlib import Path
 
 from hltp.cli import main as hltp_main
 from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
+from hltp.errors import UserError
 from hltp.io import atomic_write_json, atomic_write_text
 from hltp.plots.figures import read_metrics_csv
-from hltp.runtime.precision import PRECISIONS
+from hltp.runtime.machine import format_stamp, machine_stamp
+from hltp.runtime.precision import PRECISIONS, check_precision
 from hltp.training.runs import TrainRequest, train
 
 REPO = Path(__file__).resolve().parents[1]
@@ -87,8 +89,12 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=0,
                    help="torch threads of every training (0: as this process has them, torch's default)")
     p.add_argument("--teacher-precision", choices=PRECISIONS, default="fp32",
-                   help="the teacher's training precision (bf16: 1.5x faster on a CPU with AMX)")
+                   help="the teacher's training precision (bf16: only on a CPU with native bf16)")
     args = p.parse_args()
+    try:
+        check_precision(args.teacher_precision, "cpu")
+    except UserError as e:
+        p.error(str(e))
 
     out = Path(args.out)
     began = time.perf_counter()
@@ -135,16 +141,18 @@ def main() -> None:
         lines.append(f"| {r['name']} | {r['params']:,} | " + " | ".join(f"{v:.3f}" for v in r["rmse_m"])
                      + f" | {r['rmse_avg_m']:.3f} | {speed} | {wall} |")
     table = "\n".join(lines)
+    stamp = machine_stamp(args.threads or None)
     note = (f"US-101 excerpt, 70/10/20 by vehicle; {cv['samples']:,} of {cv['split_samples']:,} test "
             f"samples scored; {args.epochs} epochs on {args.train_samples or 'all'} training samples "
             f"per epoch, batch {args.batch_size}, lr {args.lr:g}, teacher trained in "
             f"{args.teacher_precision}; {total_s / 60:.0f} min in all; RMSE (m) on the most likely "
-            "predicted maneuver; samples/s and s/epoch of training (validation excluded).")
+            "predicted maneuver; samples/s and s/epoch of training (validation excluded). "
+            f"Machine: {format_stamp(stamp)}.")
     print(note)
     print(table)
     atomic_write_text(out / "acceptance.md", note + "\n\n" + table + "\n")
     atomic_write_json(out / "acceptance.json", {"note": note, "rows": results, "args": vars(args),
-                                                   "total_s": total_s})
+                                                   "total_s": total_s, "machine": stamp})
     print(json.dumps({r["name"]: r["rmse_m"] for r in results}, indent=1))
 
 

@@ -28,6 +28,7 @@ import torch
 from hltp.data.synthetic import synthetic_batch
 from hltp.models.registry import MODEL_KINDS, build_model
 from hltp.training.registry import build_objective
+from hltp.runtime.machine import format_stamp, machine_stamp
 from hltp.runtime.threads import apply_threads, available_cores, load_average
 
 
@@ -85,6 +86,8 @@ def main() -> None:
         return
 
     cores = available_cores()
+    stamp = machine_stamp()  # each row gives the threads it ran with
+    print(f"machine: {format_stamp(stamp)}")
     print(f"{cores} cores, {args.kind}, batch {args.batch}, {args.steps} steps; load average {load_average():.1f}")
     alone = run_child(args, None)
     neighbour = subprocess.Popen([sys.executable, __file__, "--busy", "2"])
@@ -100,7 +103,7 @@ def main() -> None:
     for name, r in rows.items():
         slowdown = alone["samples_per_s"] / r["samples_per_s"]
         print(f"{name:50} {r['threads']:>7} {r['samples_per_s']:>10.0f} {r['load']:>5.1f} {slowdown:>8.2f}x")
-    print(json.dumps({"cores": cores, "kind": args.kind, "rows": rows, "pid": os.getpid()}))
+    print(json.dumps({"cores": cores, "kind": args.kind, "rows": rows, "pid": os.getpid(), "machine": stamp}))
 
 
 if __name__ == "__main__":

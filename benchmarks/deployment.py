@@ -28,6 +28,7 @@ from pathlib import Path
 import torch
 
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
+from hltp.runtime.machine import format_stamp, machine_stamp
 from hltp_export.latency import BenchConfig, benchmark, format_bench
 from hltp_energy.report import EnergyConfig, estimate_energy, markdown_table
 from hltp_export.runs import load_run
@@ -96,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         bench[kind] = benchmark(model, batch, cfg)
         energy[kind].update(latency_ms=bench[kind]["latency_ms"])
     threads = bench["student"]["threads"]
-    print(f"models: {source}; inputs: {inputs}; torch {torch.__version__}, "
-          f"{threads['torch']} threads of {threads['cpu_count']} cores\n")
+    stamp = machine_stamp(threads["torch"])
+    print(f"models: {source}; inputs: {inputs}; {threads['torch']} threads of {threads['cpu_count']} cores\n"
+          f"machine: {format_stamp(stamp)}\n")
     print(markdown_table(energy, preset=args.preset) + "\n")
     print(format_bench(bench) + "\n")
     rows = targets(bench, energy, args.preset)
@@ -106,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {name} | {value} | {'yes' if met else 'no'} |")
     if args.json:
         Path(args.json).write_text(json.dumps({"models": source, "inputs": inputs, "energy": energy,
-                                               "bench": bench, "targets": rows}, indent=2) + "\n")
+                                               "bench": bench, "targets": rows, "machine": stamp},
+                                              indent=2) + "\n")
     return 0
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 from hltp.training.checkpoint import load_checkpoint
 from hltp.evaluation.evaluate import EvalConfig, evaluate_run
 from hltp.io import atomic_write_json, atomic_write_text
+from hltp.runtime.machine import format_stamp, machine_stamp
 from hltp.training.runs import TrainRequest, train
 from hltp_export.latency import BenchConfig, benchmark
 from hltp_energy.report import EnergyConfig, estimate_energy
@@ -227,17 +228,20 @@ def main() -> None:
     text = table(list(summaries.values()), teacher)
     checks = targets(summaries, teacher)
     first = measured[BASELINE]["runs"][0]
+    stamp = machine_stamp(args.threads)
     recipe = first["recipe"]
     note = (f"{data}: KDM students from one teacher, {recipe['epochs']} epochs of "
             f"{recipe['max_train_samples'] or 'all'} samples, batch {recipe['batch_size']}, lr {recipe['lr']:g}; "
             f"RMSE (m) on all {first['test_samples']:,} test samples, mean over seeds {args.seeds} (± half the "
             f"5 s spread); energy per sample on 256 test samples (seed 0; µJ, compute only, then with "
-            f"memory); onnxruntime on {args.threads} threads, load average {os.getloadavg()[0]:.1f}.")
+            f"memory); onnxruntime on {args.threads} threads, load average {os.getloadavg()[0]:.1f}. "
+            f"Machine: {format_stamp(stamp)}.")
     print(note + "\n\n" + text + "\n\n" + "\n".join(checks))
     atomic_write_text(out / "efficiency" / "efficiency.md", note + "\n\n" + text + "\n\n" + "\n".join(checks) + "\n")
     atomic_write_json(out / "efficiency" / "efficiency.json",
                       {"note": note, "summary": summaries, "teacher": teacher, "targets": checks,
-                       "runs": {k: v["runs"] for k, v in measured.items()}, "args": vars(args)})
+                       "runs": {k: v["runs"] for k, v in measured.items()}, "args": vars(args),
+                       "machine": stamp})
 
 
 if __name__ == "__main__":

@@ -19,15 +19,18 @@ generates C++ on CPU, so it needs a compiler and a warm-up of tens of seconds);
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import statistics
 import time
+from pathlib import Path
 
 import snntorch
 import torch
 from torch import Tensor, nn
 
 from fasnn import FASNN
+from hltp.runtime.machine import format_stamp, machine_stamp
 
 VARIANTS = {"SNN": (False, False), "A-SNN": (True, False), "F-SNN": (False, True), "FA-SNN": (True, True)}
 
@@ -84,6 +87,7 @@ def get_args_parser() -> argparse.ArgumentParser:
     parser.add_argument("--compile", choices=["none", "aot_eager", "inductor"], default="none",
                         help="torch.compile backend for both models")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--json", help="write the medians (ms) and the machine here")
     return parser
 
 
@@ -109,14 +113,21 @@ def main(argv: list[str] | None = None) -> int:
             if i >= args.warmup:
                 walls[name].append(wall)
                 cpus[name].append(cpu)
+    stamp = machine_stamp(args.threads)
+    print(f"machine: {format_stamp(stamp)}")
     print(f"batch {args.batch_size}, T = {args.steps}, {args.features} -> {args.features}, "
           f"{args.threads} thread(s), device {device}, compile {args.compile}; "
           f"medians of {args.repeats} forward+backward passes")
     wall_ref, cpu_ref = statistics.median(walls["Leaky"]), statistics.median(cpus["Leaky"])
+    medians = {}
     for name in models:
         wall, cpu = statistics.median(walls[name]), statistics.median(cpus[name])
+        medians[name] = {"wall_ms": 1e3 * wall, "cpu_ms": 1e3 * cpu}
         print(f"{name:>7}: wall {1e3 * wall:7.2f} ms (ratio to Leaky {wall / wall_ref:.2f})   "
               f"cpu {1e3 * cpu:7.2f} ms (ratio {cpu / cpu_ref:.2f})")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"args": vars(args), "medians": medians, "machine": stamp},
+                                              indent=2) + "\n")
     return 0
 
 

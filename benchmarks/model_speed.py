@@ -20,7 +20,8 @@ its evaluation rate, teacher / CS-LSTM and KDM / student-alone training ratios.
 
 Each figure is the median of ``--repeats`` timed passes after ``--warmup``
 untimed ones, in wall-clock time and, in brackets, in process CPU time. The
-torch thread count and the load average are printed, because on a shared
+machine (CPU model, torch's CPU capability, threads: ``machine_stamp``) and the
+load average are printed (``--json``: written with every figure), because on a shared
 machine they decide the numbers; there the CPU-time figures with
 ``--threads 1`` are the steadiest (the work done, not the waiting).
 
@@ -35,22 +36,27 @@ temporal encoder runs on the present agents only, so its speed depends on it.
 
 ``--precision bf16`` runs the forwards under CPU autocast, as ``hltp train``
 and ``hltp eval --precision bf16`` do: a gain only on CPUs with bf16 matrix
-units (AMX, AVX512-BF16), where its GEMM rate is printed beside fp32's.
+units (AMX, AVX512-BF16), where its GEMM rate is printed beside fp32's. The
+commands refuse bf16 on other CPUs; this script measures it there too (the
+recurrent layers then run in fp32, ``hltp.runtime.precision.run_recurrent``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import tempfile
 import time
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import torch
 
 from hltp.runtime.allocator import keep_freed_memory
+from hltp.runtime.machine import format_stamp, machine_stamp
 from hltp.data.synthetic import MemorySampleSet, synthetic_batch
 from hltp.runtime.distributed import DistEnv
 from hltp.models.registry import MODEL_KINDS, build_model, default_config
@@ -196,6 +202,7 @@ def main() -> int:
     parser.add_argument("--profile", type=int, default=0, metavar="N",
                         help="also print the N operators with the most self CPU time in each model's "
                              "training step and inference (torch.profiler)")
+    parser.add_argument("--json", help="write every figure ([wall, CPU] pairs) and the machine here")
     args = parser.parse_args()
     kept = keep_freed_memory()  # as every hltp compute command (HLTP_KEEP_FREED_MEMORY=0: not)
     if not 0.0 <= args.occupancy <= 1.0:
@@ -203,8 +210,10 @@ def main() -> int:
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, load average {load}, "
-          f"freed memory kept for reuse: {'yes' if kept else 'no'} (hltp.runtime.allocator)")
+    stamp = machine_stamp()
+    print(f"machine: {format_stamp(stamp)}")
+    print(f"load average {load}, freed memory kept for reuse: {'yes' if kept else 'no'} "
+          "(hltp.runtime.allocator)")
     print(f"{'model':<23} {'train samples/s':>15} {'infer samples/s':>20} {'latency ms (B=1)':>20}"
           f"   (batch {args.batch}, occupancy {args.occupancy}, median of {args.repeats}; wall (CPU))")
     results: dict[str, dict] = {}
@@ -224,6 +233,9 @@ def main() -> int:
             for figure in ("train", "infer"):
                 print(f"  {kind} {figure}: {ratio(results['bf16'][kind][figure], results['fp32'][kind][figure])}")
     print(f"load average at the end {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"args": vars(args), "results": results, "machine": stamp},
+                                              indent=2) + "\n")
     return 0
 
 

@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from hltp.data.schema import NGSIM_RAW_COLUMNS
+from hltp.runtime.machine import format_stamp, machine_stamp
 
 INT_COLUMNS = ("Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "v_Class", "Lane_ID",
                "Preceding", "Following")
@@ -92,7 +93,7 @@ def main() -> None:
     ap.add_argument("--copies-per-file", type=int, default=4, help="simulation copies per file")
     ap.add_argument("--sim-minutes", type=float, default=10.0, help="length of the base simulation")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--json", help="write the results table here")
+    ap.add_argument("--json", help="write the results table (rows) and the machine here")
     args = ap.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -104,6 +105,8 @@ def main() -> None:
     rows_per_file = [write_spliced(base, pool / f"trajectories-bench{k:02d}.txt", args.copies_per_file, k)
                      for k in range(max(sizes))]
     results = []
+    stamp = machine_stamp()
+    print(f"machine: {format_stamp(stamp)}")
     print(f"{'files':>5} {'rows':>12} {'samples':>11} {'wall s':>8} {'rows/s':>10} {'peak GB':>8}")
     for n in sizes:
         inputs = work / f"in-{n}"
@@ -127,7 +130,7 @@ def main() -> None:
         print(f"linear fit: wall = {intercept:.1f} s + {slope:.1f} s per million rows "
               f"(12 M rows -> {intercept + 12 * slope:.0f} s)")
     if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps({"rows": results, "machine": stamp}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

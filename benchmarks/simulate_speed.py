@@ -20,6 +20,7 @@ from pathlib import Path
 
 from hltp.data.simulate.traffic import SimulationConfig, simulate, total_steps
 from hltp.data.simulate.output import write_simulation
+from hltp.runtime.machine import format_stamp, machine_stamp
 
 
 def _timed(fn):
@@ -34,7 +35,11 @@ def main() -> None:
     parser.add_argument("--lanes", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--prepare", action="store_true", help="count samples with 'hltp prepare'")
+    parser.add_argument("--json", help="write the rows and the machine here")
     args = parser.parse_args()
+    stamp = machine_stamp()
+    print(f"machine: {format_stamp(stamp)}")
+    rows = []
 
     with tempfile.TemporaryDirectory() as tmp:
         last = None
@@ -48,6 +53,10 @@ def main() -> None:
                 lambda: write_simulation(result, Path(tmp) / cfg.name))
             steps = total_steps(cfg)
             lc = summary["lane_changes"]
+            rows.append({"minutes": minutes, "rows": summary["rows"], "vehicles": summary["vehicles"],
+                         "sim_wall_s": sim_wall, "sim_cpu_s": sim_cpu, "write_wall_s": w_wall,
+                         "write_cpu_s": w_cpu, "steps_per_s": steps / sim_wall, "lane_changes": lc,
+                         "full_window_frames": summary["full_window_frames"]})
             print(f"{minutes:>7g} {summary['rows']:>9,} {summary['vehicles']:>8,} "
                   f"{sim_wall:>7.1f}/{sim_cpu:<7.1f} {w_wall:>8.1f}/{w_cpu:<8.1f} "
                   f"{steps / sim_wall:>8.0f} {lc['left']:>4}/{lc['right']:<4} "
@@ -62,6 +71,8 @@ def main() -> None:
             splits = json.loads((out / "manifest.json").read_text())["splits"]
             total = sum(s["samples"] for s in splits.values())
             print(f"hltp prepare on {last.name}: {total:,} samples")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows, "machine": stamp}, indent=2) + "\n")
 
 
 if __name__ == "__main__":
