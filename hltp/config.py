@@ -30,11 +30,87 @@ import tomllib
 import types
 import typing
 from pathlib import Path
-from typing import Any, Mapping, Sequence, TypeVar
+from typing import Annotated, Any, Mapping, Sequence, TypeVar
 
 from hltp.errors import UserError
 
 T = TypeVar("T")
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The valid values of a numeric config field, as the metadata of its annotation.
+
+    Every resolve checks every field (:func:`check_ranges`); besides the field's own range,
+    a float must be finite and an int must fit in 64 bits (torch's and numpy's integers),
+    so a field without a range is still checked for NaN, infinities and overflow.
+
+    >>> Range(0, 1).describe(), Range(0, low_open=True).describe(), Range(1).describe()
+    ('in [0, 1]', '> 0', '>= 1')
+    >>> Range(ordered=True).problem((1.0, -1.0))
+    'must be ascending (low < high)'
+    >>> Range(1).problem(0), Range(1).problem(float("nan"))
+    ('must be >= 1', 'must be a finite number')
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False  # the low end itself is outside the range
+    ordered: bool = False   # a tuple's items strictly ascending (bounds)
+
+    def describe(self) -> str:
+        if self.high < math.inf:
+            return f"in {'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+        return f"{'>' if self.low_open else '>='} {self.low:g}" if self.low > -math.inf else "any number"
+
+    def problem(self, value: Any) -> str | None:
+        """Why ``value`` (a number or a tuple of numbers) is outside, or None."""
+        items = list(value) if isinstance(value, (tuple, list)) else [value]
+        for item in items:
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                continue
+            if isinstance(item, float) and not math.isfinite(item):
+                return "must be a finite number"
+            if isinstance(item, int) and not -2**63 <= item < 2**63:
+                return "must fit in 64 bits"
+            if not (self.low < item if self.low_open else self.low <= item) or item > self.high:
+                return f"must be {self.describe()}"
+        if self.ordered and any(a >= b for a, b in zip(items, items[1:])):
+            return "must be ascending (low < high)"
+        return None
+
+
+# The ranges every config states, by what the field is.
+Size = Annotated[int, Range(1)]                        # a count of things: layers, units, steps, a batch
+Count = Annotated[int, Range(0)]                       # a count where 0 means none, all or off
+Seed = Annotated[int, Range(0)]                        # numpy takes no negative seed
+Rate = Annotated[float, Range(0, low_open=True)]       # a learning rate, a scale: > 0
+NonNegative = Annotated[float, Range(0)]               # a decay, a clip norm (0 = off)
+Probability = Annotated[float, Range(0, 1)]            # dropout
+Bounds = Annotated[tuple[float, float], Range(ordered=True)]  # (low, high)
+_ANY = Range()
+
+
+def field_range(tp: Any) -> Range:
+    """The :class:`Range` in annotation ``tp`` (also inside ``X | None``), else any finite number."""
+    if typing.get_origin(tp) is Annotated:
+        return next((m for m in tp.__metadata__ if isinstance(m, Range)), _ANY)
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        return next((field_range(a) for a in typing.get_args(tp) if field_range(a) is not _ANY), _ANY)
+    return _ANY
+
+
+def check_ranges(cfg: Any, prefix: str = "") -> None:
+    """:class:`UserError` naming the key, the value and the range of the first field of
+    dataclass ``cfg`` outside its :class:`Range` (nested dataclasses are checked when built)."""
+    hints = typing.get_type_hints(type(cfg), include_extras=True)
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if value is None or dataclasses.is_dataclass(value):
+            continue
+        problem = field_range(hints[f.name]).problem(value)
+        if problem:
+            raise UserError(f"config {prefix}{f.name} = {_toml_value(value)}: {problem}")
 
 # Keys renamed since files were written with them, old name -> new name. Files on disk
 # (prepared manifests, run configs) are read through :func:`renamed_keys`; a TOML table
@@ -88,7 +164,11 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
         return from_dict(tp, value, prefix=f"{where}.")
     if origin in (tuple, list):
         if isinstance(value, str):
-            value = [v for v in value.split(",") if v.strip()]
+            # "a,b" or the TOML spelling "[a, b]" that hltp config show prints
+            text = value.strip()
+            if text.startswith("[") and text.endswith("]"):
+                text = text[1:-1]
+            value = [v.strip().strip('"\'') for v in text.split(",") if v.strip()]
         args = typing.get_args(tp)
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(value) != len(args):
@@ -120,12 +200,15 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
 
 
 def _checked(make, kwargs: dict[str, Any], prefix: str):
-    """``make(**kwargs)``; a dataclass that validates itself (e.g. ``fasnn.NeuronConfig``)
-    raises ValueError, which becomes a :class:`UserError` naming the table."""
+    """``make(**kwargs)``, its fields checked against their ranges; a dataclass that validates
+    itself (e.g. ``fasnn.NeuronConfig``) raises ValueError, which becomes a :class:`UserError`
+    naming the table."""
     try:
-        return make(**kwargs)
+        cfg = make(**kwargs)
     except ValueError as err:
         raise UserError(f"config {prefix.rstrip('.') or 'value'}: {err}") from None
+    check_ranges(cfg, prefix)
+    return cfg
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:

@@ -189,5 +189,5 @@ def test_a_negative_evaluation_batch_is_a_clear_error(datasets, cslstm_run, tmp_
     run = tmp_path / "neg"
     fails_cleanly(["train", "student", "--data", prep, "--out", str(run), "--no-teacher", "--epochs", "1",
                    "--set", "train.eval_batch_size=-1", *TINY_STUDENT], capsys,
-                  "train.eval_batch_size must be >= 1, got -1")
+                  "config train.eval_batch_size = -1: must be >= 1")
     assert not run.exists() or not any(run.iterdir())

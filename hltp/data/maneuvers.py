@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hltp.config import Rate, Size
+
 LAT_KEEP, LAT_LEFT, LAT_RIGHT = 0, 1, 2
 LON_NORMAL, LON_BRAKE, LON_ACCEL = 0, 1, 2
 LAT_NAMES = ("keep", "left", "right")
@@ -41,11 +43,11 @@ LON_NAMES = ("normal", "brake", "accelerate")
 class ManeuverConfig:
     """Label windows (10 Hz frames) and thresholds."""
 
-    lat_window_frames: int = 40     # +-4 s lane-change window
-    lon_hist_frames: int = 30       # 3 s of history for the mean speed
-    lon_fut_frames: int = 50        # 5 s of future for the mean speed
-    brake_ratio: float = 0.8        # v_fut / v_hist below this: brake
-    accel_ratio: float = 1.25       # above this: accelerate (3-class only)
+    lat_window_frames: Size = 40    # +-4 s lane-change window
+    lon_hist_frames: Size = 30      # 3 s of history for the mean speed
+    lon_fut_frames: Size = 50       # 5 s of future for the mean speed
+    brake_ratio: Rate = 0.8         # v_fut / v_hist below this: brake
+    accel_ratio: Rate = 1.25        # above this: accelerate (3-class only)
     three_class_lon: bool = False   # STDAN/HLTP's normal/brake/accelerate
 
     @property

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hltp.config import Size
 from hltp.errors import UserError
 
 
@@ -45,9 +46,9 @@ from hltp.errors import UserError
 class SampleConfig:
     """Windows of a sample, in 5 Hz points and 10 Hz frames."""
 
-    hist_steps: int = 16              # history points incl. the present (3 s at 5 Hz)
-    fut_steps: int = 25               # future points (5 s at 5 Hz)
-    step_frames: int = 2            # 10 Hz frames per window point (CS-LSTM d_s)
+    hist_steps: Size = 16             # history points incl. the present (3 s at 5 Hz)
+    fut_steps: Size = 25              # future points (5 s at 5 Hz)
+    step_frames: Size = 2           # 10 Hz frames per window point (CS-LSTM d_s)
     require_full_future: bool = True  # False: CS-LSTM's partial futures via fut_mask
 
     @property

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
+from hltp.config import Size
 from hltp.data.batch import GRID_CELLS, GRID_LANES, GRID_ROWS, TrajBatch
 from hltp.models.decoder import last_step, maneuver_codes
 from hltp.models.output import Prediction
@@ -44,16 +45,16 @@ from hltp.runtime.precision import run_recurrent
 
 @dataclass
 class CSLSTMConfig:
-    hist_steps: int = 16
-    fut_steps: int = 25
-    input_embedding_size: int = 32
-    encoder_size: int = 64
-    decoder_size: int = 128
-    dyn_embedding_size: int = 32
-    soc_conv_depth: int = 64
-    conv_3x1_depth: int = 16
-    n_lat: int = 3
-    n_lon: int = 2
+    hist_steps: Size = 16
+    fut_steps: Size = 25
+    input_embedding_size: Size = 32
+    encoder_size: Size = 64
+    decoder_size: Size = 128
+    dyn_embedding_size: Size = 32
+    soc_conv_depth: Size = 64
+    conv_3x1_depth: Size = 16
+    n_lat: Size = 3
+    n_lon: Size = 2
     multimodal: bool = True  # False: one unimodal decoder, no maneuver heads (ablation E)
     leaky_slope: float = 0.1
     # Not in CS-LSTM's paper (off: the published model): add the constant-velocity line of the

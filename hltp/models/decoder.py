@@ -40,6 +40,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Count, Size
 from hltp.models.decoder_oneshot import OneShotTrajectory
 from hltp.models.decoder_spiking import SpikingTrajectory
 from hltp.models.output import Prediction
@@ -56,9 +57,9 @@ DECODER_KINDS = ("lstm", "oneshot", "spiking")
 
 @dataclass
 class DecoderConfig:
-    hidden: int = 128  # D: LSTM hidden size, one-shot hidden width, or spiking neurons
+    hidden: Size = 128  # D: LSTM hidden size, one-shot hidden width, or spiking neurons
     kind: Literal["lstm", "oneshot", "spiking"] = "lstm"
-    basis: int = 0     # oneshot only: R temporal basis functions, 0 to emit every step directly
+    basis: Count = 0   # oneshot only: R temporal basis functions, 0 to emit every step directly
 
 
 def gaussian_params(raw: Tensor, drift: Tensor | None = None) -> Tensor:

@@ -38,17 +38,18 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Probability, Size
 from hltp.models.temporal import QUARTERS
 
 
 @dataclass
 class FusionConfig:
-    d_model: int = 64  # d
-    heads: int = 4
-    ff: int = 150
-    layers: int = 2
-    dropout: float = 0.1            # residual and feed-forward dropout
-    attention_dropout: float = 0.0  # on the attention weights (see the module docstring)
+    d_model: Size = 64  # d
+    heads: Size = 4
+    ff: Size = 150
+    layers: Size = 2
+    dropout: Probability = 0.1      # residual and feed-forward dropout
+    attention_dropout: Probability = 0.0  # on the attention weights (see the module docstring)
 
 
 def modality_disparity(temporal_tokens: Tensor, spatial_tokens: Tensor) -> Tensor:

@@ -16,14 +16,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from hltp.config import Size
 from hltp.models.decoder import DecoderConfig
 
 
 @dataclass
 class PredictorConfig:
-    fut_steps: int = 25
-    n_lat: int = 3
-    n_lon: int = 2
+    fut_steps: Size = 25
+    n_lat: Size = 3
+    n_lon: Size = 2
     visual_pooling: bool = True   # ablation A when False
     multimodal: bool = True       # ablation E when False
     # Not in the paper, which leaves the mean's parameterisation open: predict corrections

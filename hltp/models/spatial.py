@@ -29,6 +29,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Probability, Size
 from hltp.data.batch import AGENTS, GRID_CELLS, GRID_LANES, GRID_ROWS, TARGET_CELL
 from hltp.models.graph_attention import DenseGATv2
 from hltp.models.temporal import QUARTERS
@@ -44,10 +45,10 @@ CONTEXT_SCALE = (10.0, 0.1)
 
 @dataclass
 class SpatialConfig:
-    channels: int = 64      # C
-    heads: int = 4
-    head_features: int = 16
-    dropout: float = 0.1
+    channels: Size = 64     # C
+    heads: Size = 4
+    head_features: Size = 16
+    dropout: Probability = 0.1
 
 
 def quarter_means(x: Tensor, dim: int) -> Tensor:

@@ -43,6 +43,7 @@ import fasnn
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Size
 from hltp.data.batch import AGENTS, TrajBatch
 from hltp.models.decoder import DecoderConfig, MultimodalDecoder, last_step
 from hltp.models.output import Prediction
@@ -59,15 +60,15 @@ ENCODING_SLOPE = 0.1  # negative slope of the encoding's leaky ReLU
 class StudentConfig(PredictorConfig):
     """:class:`~hltp.models.predictor_config.PredictorConfig` plus the spiking encoder."""
 
-    hist_steps: int = 8
+    hist_steps: Size = 8
     neuron: Literal["fasnn", "recurrent"] = "fasnn"  # ablation D: "recurrent"
     readout: Literal["features", "spikes"] = "features"  # what leaves the FA-SNN (see module docstring)
     adaptive_threshold: bool = True                  # SNN / A-SNN / F-SNN / FA-SNN
     fourier: bool = True
     spectrum: Literal["paper", "power"] = "paper"
-    hidden: int = 128            # H, spiking neurons
-    recurrent_hidden: int = 96   # GRU size of the recurrent student (ablation D)
-    encoding: int = 64           # E
+    hidden: Size = 128           # H, spiking neurons
+    recurrent_hidden: Size = 96  # GRU size of the recurrent student (ablation D)
+    encoding: Size = 64          # E
     # The FA-SNN neuron's constants (U0, eta, dt, rest, surrogate w_g and s, threshold floor):
     # the paper's by default; e.g. --set model.neuron_config.w_g=0.25 ablates the surrogate width.
     neuron_config: fasnn.NeuronConfig = field(default_factory=fasnn.NeuronConfig)

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor, nn
 
+from hltp.config import Size
 from hltp.data.batch import TrajBatch
 from hltp.models.decoder import MultimodalDecoder, last_step
 from hltp.models.fusion import FusionConfig, FusionModule
@@ -48,7 +49,7 @@ from hltp.models.visual_pooling import pooled_visual
 class TeacherConfig(PredictorConfig):
     """:class:`~hltp.models.predictor_config.PredictorConfig` plus the teacher's encoders."""
 
-    hist_steps: int | None = None  # None: the whole history given; n: its last n steps
+    hist_steps: Size | None = None  # None: the whole history given; n: its last n steps
     spatial_encoder: bool = True  # ablation B when False
     fusion: bool = True           # ablation C when False
     temporal: TemporalConfig = field(default_factory=TemporalConfig)

@@ -28,6 +28,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Size
 from hltp.runtime.precision import run_recurrent
 
 QUARTERS = 4
@@ -35,9 +36,9 @@ QUARTERS = 4
 
 @dataclass
 class TemporalConfig:
-    embed: int = 64    # E
-    hidden: int = 128  # D
-    heads: int = 4
+    embed: Size = 64   # E
+    hidden: Size = 128  # D
+    heads: Size = 4
 
 
 def quarter_ends(steps: int) -> list[int]:

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
+from hltp.config import Bounds, Rate
 from hltp import losses
 from hltp.data.batch import TrajBatch
 from hltp.models.output import Prediction
@@ -51,8 +52,8 @@ SIGMAS = ("t", "m", "s", "d")
 class KDMConfig:
     learned: bool = True  # False: fixed equal weights (the modulation ablated)
     init_log_var: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # v_t, v_m, v_s, v_d
-    log_var_bounds: tuple[float, float] = (-6.0, 6.0)
-    log_var_lr_scale: float = 10.0  # the log-variances' learning rate / the model's
+    log_var_bounds: Bounds = (-6.0, 6.0)
+    log_var_lr_scale: Rate = 10.0   # the log-variances' learning rate / the model's
     # The teacher's outputs computed once per training and validation sample and read from a
     # memory-mapped cache (hltp.training.teacher_cache); false runs the teacher on every batch (for
     # datasets whose cache, about 3 KB a sample, does not fit on the disk).

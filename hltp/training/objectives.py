@@ -31,6 +31,7 @@ from typing import Literal
 import torch
 from torch import Tensor, nn
 
+from hltp.config import Count
 from hltp import losses
 from hltp.data.batch import TrajBatch
 from hltp.models.output import Prediction
@@ -52,7 +53,7 @@ class LossConfig:
     maneuver_loss: losses.ManeuverLoss = "mse"
     traj_nll: TrajNLL = "gt_mode"
     # Epochs of trajectory-MSE pre-training before the NLL (CS-LSTM trains 5 such epochs).
-    pretrain_epochs: int = 0
+    pretrain_epochs: Count = 0
 
 
 def gt_mode(pred: Prediction, batch: TrajBatch) -> Tensor:

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hltp.config import Overrides, from_dict, parse_overrides, read_toml, renamed_keys, resolve, to_dict, to_toml
+from hltp.config import (Count, NonNegative, Overrides, Rate, Seed, Size, from_dict, parse_overrides, read_toml,
+                         renamed_keys, resolve, to_dict, to_toml)
 from hltp.errors import UserError
 
 
@@ -51,24 +52,24 @@ def stored_path(stored: str | None, run_dir: str | Path) -> str | None:
 
 @dataclass
 class TrainConfig:
-    epochs: int = 10
-    batch_size: int = 256          # global batch, split evenly over DDP ranks
-    lr: float = 1e-3               # Adam, annealed by CosineAnnealingWarmRestarts ...
-    lr_min: float = 1e-5           # ... down to this (the paper: 1e-3 -> 1e-5)
-    restart_epochs: int = 0        # restart period T_0 in epochs; 0 = one cosine over all epochs
-    weight_decay: float = 0.0
-    grad_clip: float = 10.0        # max gradient norm (CS-LSTM's 10); 0 disables
-    seed: int = 0
+    epochs: Size = 10
+    batch_size: Size = 256         # global batch, split evenly over DDP ranks
+    lr: Rate = 1e-3                # Adam, annealed by CosineAnnealingWarmRestarts ...
+    lr_min: NonNegative = 1e-5     # ... down to this (the paper: 1e-3 -> 1e-5)
+    restart_epochs: Count = 0      # restart period T_0 in epochs; 0 = one cosine over all epochs
+    weight_decay: NonNegative = 0.0
+    grad_clip: NonNegative = 10.0  # max gradient norm (CS-LSTM's 10); 0 disables
+    seed: Seed = 0
     device: str = "cpu"
     precision: str = "fp32"        # fp32, or bf16: forwards under autocast (GPUs, CPUs with AMX)
-    max_train_samples: int = 0     # train on a seeded random subset of this size; 0 = all
-    max_val_samples: int = 0       # validate on a seeded random subset; 0 = all
-    eval_batch_size: int = 1024
-    checkpoint_every_steps: int = 0  # also checkpoint mid-epoch every N steps; 0 = epoch ends only
+    max_train_samples: Count = 0   # train on a seeded random subset of this size; 0 = all
+    max_val_samples: Count = 0     # validate on a seeded random subset; 0 = all
+    eval_batch_size: Size = 1024
+    checkpoint_every_steps: Count = 0  # also checkpoint mid-epoch every N steps; 0 = epoch ends only
     progress: bool = True
     # torch intra-/inter-op threads; 0 = as the process has them (hltp train --threads, by default
     # the available cores / the ranks). The run records the count it trained with.
-    threads: int = 0
+    threads: Count = 0
     # DDP: CS-LSTM's MSE pre-training epochs leave the maneuver heads without gradients, so
     # unused-parameter detection is on by default (one graph walk per step, cheap at these sizes).
     find_unused_parameters: bool = True

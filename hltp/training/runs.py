@@ -20,7 +20,7 @@ from torch import nn
 
 from hltp.training import checkpoint as ck
 from hltp.training import registry as objective_registry
-from hltp.config import Overrides, from_dict, to_dict
+from hltp.config import Overrides, check_ranges, from_dict, to_dict
 from hltp.data.dataset import open_prepared
 from hltp.runtime.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
@@ -145,6 +145,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         cfg.train.threads = req.threads or 0  # this machine's, not the saved run's
         if req.precision is not None:
             cfg.train.precision = req.precision
+        check_ranges(cfg.train, "train.")  # the flags set above
         model_cfg = from_dict(type(registry.default_config(req.kind)), cfg.model)
         objective_cfg = from_dict(type(registry.default_objective_config(req.kind)), cfg.objective)
         teacher_run = stored_path(cfg.teacher.get("run"), out)
@@ -175,8 +176,6 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     if len(train_set) == 0:
         raise UserError(f"{req.data}: the train split is empty (prepared with --splits 0,0,100?)")
     check_precision(cfg.train.precision, cfg.train.device)
-    if cfg.train.eval_batch_size < 1:
-        raise UserError(f"train.eval_batch_size must be >= 1, got {cfg.train.eval_batch_size}")
     if cfg.train.threads:
         apply_threads(cfg.train.threads, warn=False)
     cfg.train.threads = torch.get_num_threads()  # recorded in config.json and the checkpoint
