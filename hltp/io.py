@@ -16,6 +16,39 @@ import tempfile
 from pathlib import Path
 from typing import IO, Any, Iterator
 
+from hltp.errors import UserError
+
+
+# The flags through which every command names what it writes (a folder or a file).
+OUTPUT_FLAGS = ("out", "json")
+
+
+def check_output_path(path: str | os.PathLike, flag: str = "--out", *, folder: bool = False) -> None:
+    """Refuse, before any work, an output that cannot be created.
+
+    The nearest existing folder above ``path`` must be a folder this process may write
+    into, and a ``folder`` output must not be a file; whether an existing output may be
+    replaced is the command's own rule.
+
+    >>> import tempfile, pathlib
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "file"
+    >>> _ = f.write_text("")
+    >>> check_output_path(f / "run")
+    Traceback (most recent call last):
+    ...
+    hltp.errors.UserError: ... --out cannot be created: ... is a file, not a folder
+    """
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise UserError(f"{path}: {flag} cannot be created: it is a file, not a folder")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"{path}: {flag} cannot be created: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise UserError(f"{path}: {flag} cannot be created: {parent} is not writable")
+            return
+
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:

@@ -14,6 +14,7 @@ import sys
 
 from hltp.runtime.allocator import keep_freed_memory
 from hltp.errors import UserError
+from hltp.io import OUTPUT_FLAGS, check_output_path
 from hltp.runtime.threads import apply_threads_argument
 
 # Subcommand modules under hltp.cli, in the order --help lists them.
@@ -49,10 +50,17 @@ def version_line(prog: str) -> str:
 def run_command(func, args: argparse.Namespace, prog: str) -> int:
     """Call ``func(args)``; a :class:`UserError` becomes one line and exit code 2.
 
+    An ``--out`` or ``--json`` whose folder cannot be created is refused first
+    (:func:`hltp.io.check_output_path`).
+
     A command with ``--threads`` (a compute command) gets its threads applied first
     (:mod:`hltp.runtime.threads`) and keeps freed memory for reuse (:mod:`hltp.runtime.allocator`).
     """
     try:
+        for name in OUTPUT_FLAGS:  # an output that cannot be written: one line before any work
+            if getattr(args, name, None):
+                check_output_path(getattr(args, name), f"--{name}",
+                                  folder=name == "out" and getattr(args, "out_is_folder", False))
         if hasattr(args, "threads"):
             keep_freed_memory()
         apply_threads_argument(args)

@@ -42,7 +42,7 @@ def register(subparsers) -> None:
     add_threads_argument(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
                    help="show progress bars (default: off)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     add_threads_argument(p)
     p.add_argument("--experiment", action="append", default=[], metavar="missing.json",
                    help="also draw the missing-data curve of this 'hltp experiment missing' JSON")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def run(args: argparse.Namespace) -> int:

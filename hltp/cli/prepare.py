@@ -86,7 +86,7 @@ def register(subparsers) -> None:
                    help="progress bars")
     _read_option_flags(p)
     add_threads_argument(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def build_config(args: argparse.Namespace):

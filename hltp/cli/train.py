@@ -47,7 +47,7 @@ def register(subparsers) -> None:
                    help="progress bars (default: train.progress, on); in a file or log one line "
                         "every 10 s; TQDM_DISABLE=1 also turns them off")
     add_threads_argument(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def run(args: argparse.Namespace) -> int:
