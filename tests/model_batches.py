@@ -74,7 +74,9 @@ def assert_forward_maneuver_is_gt_mode(model: torch.nn.Module, n_lon: int, multi
         full, one = model(batch), model.forward_maneuver(batch, batch.lat, batch.lon)
     mode = batch.lon * 3 + batch.lat if multimodal else torch.zeros_like(batch.lat)
     assert one.traj.shape == (6, 1, 25, 5)
-    torch.testing.assert_close(one.traj[:, 0], full.traj[torch.arange(6), mode], atol=1e-6, rtol=0)
+    # The same mode decoded in a batch of a different size: float32 GEMMs block differently by
+    # size and CPU (AVX2 differs from AVX-512 here), so equal up to a few units in the last place.
+    torch.testing.assert_close(one.traj[:, 0], full.traj[torch.arange(6), mode], atol=1e-6, rtol=1e-6)
     for a, b in ((one.lat_prob, full.lat_prob), (one.lon_prob, full.lon_prob)):
         assert (a is None) == (b is None)
         if a is not None:

@@ -22,10 +22,10 @@ from hltp.config import check_ranges, field_range, resolve
 from hltp.data.prepare import PrepareConfig
 from hltp.data.simulate.config import SimulationConfig
 from hltp.errors import UserError
-from hltp.models.registry import MODEL_KINDS, default_config
+from hltp.models.registry import MODEL_KINDS, build_model, default_config
 from hltp.training.registry import default_objective_config
-from hltp.training.run_config import TrainConfig
-from hltp.training.runs import TrainRequest, train
+from hltp.training.run_config import TrainConfig, resolve_run
+from hltp.training.runs import DEFAULT_REGISTRY, TrainRequest, train
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 HUGE_INT, HUGE_FLOAT = "1" + "0" * 30, "1e308"
@@ -175,3 +175,19 @@ def test_edge_values_inside_the_ranges_train_cleanly(settings, tmp_path):
                                  overrides=[*small, *settings, "train.progress=false"]),
                     data=tiny_registry.MemoryData(n_train=32, n_val=16, n_test=16))
     assert len(history) == 1 and math.isfinite(history[0]["train_loss"])
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("model.temporal.heads=3", "config model.temporal: heads = 3 must divide hidden = 128 (multi-head attention)"),
+    ("model.itransformer.heads=3", "config model.itransformer: heads = 3 must divide d_model = 64 (multi-head attention)"),
+    ("model.hist_steps=3", "config model.hist_steps = 3: must be >= 4"),
+])
+def test_settings_that_disagree_are_one_line_from_config_show(setting, message, capsys):
+    assert cli.main(["config", "show", "teacher", "--set", setting]) == 2
+    assert capsys.readouterr().err == f"hltp: error: {message}\n"
+
+
+def test_a_model_its_settings_cannot_build_is_one_line():
+    _, model_cfg, _ = resolve_run(DEFAULT_REGISTRY, "teacher", None, ["model.decoder.basis=3"])
+    with pytest.raises(UserError, match="^config model: decoder basis is a oneshot setting; kind 'lstm' takes basis = 0$"):
+        build_model("teacher", model_cfg)

@@ -51,6 +51,10 @@ class FusionConfig:
     dropout: Probability = 0.1      # residual and feed-forward dropout
     attention_dropout: Probability = 0.0  # on the attention weights (see the module docstring)
 
+    def __post_init__(self) -> None:  # ranges first: hltp.config checks them after this
+        if self.heads >= 1 and self.d_model % self.heads:
+            raise ValueError(f"heads = {self.heads} must divide d_model = {self.d_model} (multi-head attention)")
+
 
 def modality_disparity(temporal_tokens: Tensor, spatial_tokens: Tensor) -> Tensor:
     """Scalar L_st: batch mean of ``mean((mean_v t - mean_v s)^2)`` over token features.

@@ -62,4 +62,7 @@ def build_model(kind: str, cfg: Any = None) -> nn.Module:
         cfg = from_dict(cfg_cls, cfg)
     elif not isinstance(cfg, cfg_cls):
         raise UserError(f"{kind} model: expected a {cfg_cls.__name__}, got {type(cfg).__name__}")
-    return model_cls(cfg)
+    try:
+        return model_cls(cfg)
+    except (ValueError, AssertionError) as err:  # settings that disagree (torch asserts some)
+        raise UserError(f"config model: {err}") from None

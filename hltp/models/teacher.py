@@ -29,11 +29,12 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import torch
 from torch import Tensor, nn
 
-from hltp.config import Size
+from hltp.config import Range
 from hltp.data.batch import TrajBatch
 from hltp.models.decoder import MultimodalDecoder, last_step
 from hltp.models.fusion import FusionConfig, FusionModule
@@ -49,7 +50,8 @@ from hltp.models.visual_pooling import pooled_visual
 class TeacherConfig(PredictorConfig):
     """:class:`~hltp.models.predictor_config.PredictorConfig` plus the teacher's encoders."""
 
-    hist_steps: Size | None = None  # None: the whole history given; n: its last n steps
+    # None: the whole history given; n: its last n steps (a step per quarter at least)
+    hist_steps: Annotated[int, Range(QUARTERS)] | None = None
     spatial_encoder: bool = True  # ablation B when False
     fusion: bool = True           # ablation C when False
     temporal: TemporalConfig = field(default_factory=TemporalConfig)

@@ -40,6 +40,10 @@ class TemporalConfig:
     hidden: Size = 128  # D
     heads: Size = 4
 
+    def __post_init__(self) -> None:  # ranges first: hltp.config checks them after this
+        if self.heads >= 1 and self.hidden % self.heads:
+            raise ValueError(f"heads = {self.heads} must divide hidden = {self.hidden} (multi-head attention)")
+
 
 def quarter_ends(steps: int) -> list[int]:
     """Index of the last step of each of the four quarters of ``steps`` steps.
