@@ -104,7 +104,7 @@ class CSLSTM(nn.Module):
         """(B, G, T_h, 2), (B, G) -> (B, soc_embedding_size)."""
         b = nbr_hist.shape[0]
         # Only occupied cells are encoded; empty cells stay zero, as in the original.
-        tracks = self.encode_tracks(nbr_hist[nbr_mask])  # (K, E), bf16 under autocast where the CPU has bf16
+        tracks = self.encode_tracks(nbr_hist[nbr_mask])  # (K, E); bf16 under autocast with native bf16
         grid = tracks.new_zeros(b, GRID_CELLS, self.cfg.encoder_size)  # (B, G, E)
         grid[nbr_mask] = tracks
         grid = grid.view(b, GRID_LANES, GRID_ROWS, -1).permute(0, 3, 2, 1)  # (B, E, 13, 3)
@@ -115,7 +115,7 @@ class CSLSTM(nn.Module):
         """(N, D) -> (N, T_f, 5): the decoder LSTM fed ``enc`` at every future step; with
         ``drift`` (N, 2), ``k * drift`` is added to step k's mean (``velocity_anchor``)."""
         steps = enc[:, None, :].expand(-1, self.cfg.fut_steps, -1)  # (N, T_f, D)
-        h, _ = run_recurrent(self.dec_lstm, steps)                               # (N, T_f, decoder_size)
+        h, _ = run_recurrent(self.dec_lstm, steps)                  # (N, T_f, decoder_size)
         out = gaussian_activation(self.op(h))
         if drift is None:
             return out
