@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     add_device_argument(p)
     add_threads_argument(p)
     add_progress_argument(p, default=False, help="show progress bars (default: off)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def run(args: argparse.Namespace) -> int:
