@@ -85,7 +85,7 @@ class StudentConfig(PredictorConfig):
     decoder: DecoderConfig = field(default_factory=lambda: DecoderConfig(kind="oneshot", hidden=80))
     # The deployable student (module docstring): one all-spiking graph that NIR tools run.
     neuromorphic: bool = False
-    neuromorphic_hidden: int = 128  # H_2, the second LIF layer of the deployable student
+    neuromorphic_hidden: Size = 128  # H_2, the second LIF layer of the deployable student
 
 
 class Student(nn.Module):
