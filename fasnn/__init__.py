@@ -19,7 +19,7 @@ from .config import NeuronConfig
 from .flat_step import FlatStep
 from .fourier import DFTState, dft_step, spectrum_features, voltage_spectrum
 from .functional import (IntegratorState, NeuronParams, NeuronState, RecurrentState, integrator_step,
-                         leaky_step, recurrent_step)
+                         leaky_step, leaky_step_to_zero, recurrent_step)
 from .layer import FASNN, FASNNOutput, FASNNState, readout_features
 from .neuron import AdaptiveLeaky
 from .readout import LeakyIntegrator, LeakyReadout
@@ -48,6 +48,7 @@ __all__ = [
     "NeuronParams",
     "NeuronState",
     "leaky_step",
+    "leaky_step_to_zero",
     "DFTState",
     "dft_step",
     "voltage_spectrum",
