@@ -23,8 +23,7 @@ RUNNERS = ("norse", "snntorch")
 
 
 def _lif_names(graph) -> list[str]:
-    return sorted((n for n, node in graph.nodes.items() if type(node).__name__ == "LIF"),
-                  key=lambda n: int(n[3:]) if n[3:].isdigit() else n)
+    return [n for n, node in graph.nodes.items() if type(node).__name__ == "LIF"]
 
 
 def _run(module: torch.nn.Module, names: list[str], x: torch.Tensor,
