@@ -1,10 +1,11 @@
-"""``hltp-export onnx``: a run's model as an ONNX file, optionally verified by onnxruntime."""
+"""``hltp-export onnx``: a run's model as an ONNX file, optionally verified by onnxruntime.
+
+The work is :func:`hltp_export.run_export.export_run`; this module parses and prints."""
 
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
@@ -53,90 +54,48 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _fp32_path(out: str) -> Path:
-    """Where the float32 graph of a quantized export goes: ``model.onnx`` -> ``model.fp32.onnx``."""
-    out = Path(out)
-    return out.with_name(out.stem + ".fp32" + out.suffix)
-
-
-def _print_verify(result, source: str, graph: str) -> None:
-    errs = ", ".join(f"{k} {v:.2e} ({result.max_scaled_err[k]:.2e})" for k, v in result.max_abs_err.items())
-    print(f"verify on {result.samples} samples ({source}): checker {'ok' if result.checker else 'FAILED'}; "
-          f"max |ort - torch| (/ max(1, |torch|)): {errs}; tolerance {result.tolerance:g}")
-    print(f"spikes: {result.spike_mismatches} of {result.spikes_compared} differ "
-          f"({result.spike_mismatches_near_threshold} within 1e-5 of the threshold)")
+def _print_verify(v: dict, graph: str) -> None:
+    errs = ", ".join(f"{k} {e:.2e} ({v['max_scaled_err'][k]:.2e})" for k, e in v["max_abs_err"].items())
+    print(f"verify on {v['samples']} samples ({v['source']}): checker {'ok' if v['checker'] else 'FAILED'}; "
+          f"max |ort - torch| (/ max(1, |torch|)): {errs}; tolerance {v['tolerance']:g}")
+    print(f"spikes: {v['spike_mismatches']} of {v['spikes_compared']} differ "
+          f"({v['spike_mismatches_near_threshold']} within 1e-5 of the threshold)")
     if graph == "tracks":
-        gap = result.from_positions
+        gap = v["from_positions"]
         print(f"kinematics from positions vs the prepared ones ('hltp eval'): max |traj mean| "
               f"difference {gap['max_abs_traj_mean_m']:.3g} m; RMSE {gap['rmse_graph_m']:.4f} m "
               f"vs {gap['rmse_eval_m']:.4f} m on these samples")
-    for problem in result.problems:
+    for problem in v["problems"]:
         print(f"FAILED: {problem}")
-    print("parity: " + ("ok" if result.ok else "FAILED"))
+    print("parity: " + ("ok" if v["ok"] else "FAILED"))
 
 
 def run(args: argparse.Namespace) -> int:
-    from hltp_export.metadata import describe
-    from hltp_export.onnx import ExportError, batch_inputs, export_onnx, verify_onnx, verify_streaming
-    from hltp_export.quantize import compare_graphs, format_comparison, quantize_int8
-    from hltp_export.runs import load_run
-    from hltp_export.samples import model_hist_steps, sample_batch
-    from hltp_export.tracks import (export_tracks, pooling_config, prepared_kinematics, tracks_inputs,
-                                    verify_tracks)
+    from hltp_export.onnx import ExportError
+    from hltp_export.quantize import format_comparison
+    from hltp_export.run_export import RunExportConfig, export_run
 
-    if args.samples < 1:
-        raise UserError(f"--samples must be at least 1, got {args.samples}")
-    if args.opset is not None and args.opset < 18:
-        raise UserError(f"--opset {args.opset}: the exporter (torch dynamo) writes opset 18 or newer")
     if args.streaming and args.inputs == "tracks":
         raise UserError("--streaming takes the scene features of one step; it has no --inputs tracks")
-    if args.streaming and args.quantize:
-        raise UserError("--quantize applies to the features and tracks graphs, not --streaming")
-    loaded = load_run(args.run)
-    data_dir = args.data or loaded.data_dir
-    batch, source = sample_batch(args.samples, data_dir)
-    graph = "streaming" if args.streaming else args.inputs
-    pooling = pooling_config(data_dir)
-    fp32 = _fp32_path(args.out) if args.quantize else Path(args.out)
+    cfg = RunExportConfig(graph="streaming" if args.streaming else args.inputs, opset=args.opset,
+                          verify=args.verify, quantize=args.quantize, samples=args.samples, data=args.data,
+                          threads=args.threads)
     try:
-        if graph == "tracks":
-            report = export_tracks(loaded.model, batch, fp32, pooling=pooling, opset=args.opset)
-        else:
-            report = export_onnx(loaded.model, batch, fp32, opset=args.opset, streaming=args.streaming)
+        report = export_run(args.run, args.out, cfg)
     except ExportError as e:
         print(f"hltp-export: error: {e}", file=sys.stderr)
         return 1
-    describe(fp32, loaded.kind, loaded.model, graph=graph, hist_steps=batch.hist_steps,
-             fut_steps=batch.fut_steps, pooling=pooling)
-    print(f"wrote {report.path}: {loaded.kind}, opset {report.opset}, {report.size_bytes / 1e6:.2f} MB, "
-          f"{report.seconds:.1f} s")
-    print("inputs:  " + ", ".join(f"{k} {v}" for k, v in report.inputs.items()))
-    print("outputs: " + ", ".join(f"{k} {v}" for k, v in report.outputs.items()))
-    ok = True
-    if args.verify:
-        if graph == "tracks":
-            result = verify_tracks(loaded.model, fp32, batch, pooling=pooling, source=source,
-                                   kinematics=prepared_kinematics(data_dir, args.samples))
-        else:
-            check = verify_streaming if args.streaming else verify_onnx
-            result = check(loaded.model, fp32, batch, source=source)
-        report.verify = result.to_dict()
-        ok = result.ok
-        _print_verify(result, source, graph)
-    out = report.to_dict()
-    if args.quantize:
-        quantize_int8(fp32, args.out)
-        describe(args.out, loaded.kind, loaded.model, graph=graph, hist_steps=batch.hist_steps,
-                 fut_steps=batch.fut_steps, pooling=pooling, quantization="int8 dynamic (onnxruntime)")
-        window = batch.last_steps(model_hist_steps(loaded.model, batch.hist_steps))
-        feed = tracks_inputs(window) if graph == "tracks" else batch_inputs(window)
-        comparison = compare_graphs(fp32, args.out, {k: v.numpy() for k, v in feed.items()},
-                                    None if source == "synthetic" else window.fut.numpy(),
-                                    threads=args.threads or 1)
-        out["quantization"] = {"mode": "int8 dynamic", "path": args.out, "fp32_path": str(fp32), **comparison}
-        print(f"wrote {args.out}: int8 (the float32 graph stays in {fp32})")
-        for line in format_comparison(comparison):
+    print(f"wrote {report['path']}: {report['kind']}, opset {report['opset']}, {report['size_bytes'] / 1e6:.2f} MB, "
+          f"{report['seconds']:.1f} s")
+    print("inputs:  " + ", ".join(f"{k} {v}" for k, v in report["inputs"].items()))
+    print("outputs: " + ", ".join(f"{k} {v}" for k, v in report["outputs"].items()))
+    if report["verify"] is not None:
+        _print_verify(report["verify"], cfg.graph)
+    if "quantization" in report:
+        q = report["quantization"]
+        print(f"wrote {q['path']}: int8 (the float32 graph stays in {q['fp32_path']})")
+        for line in format_comparison(q):
             print(line)
     if args.json:
-        atomic_write_json(args.json, out | {"threads": thread_info()})
-    return 0 if ok else 1
+        atomic_write_json(args.json, report | {"threads": thread_info()})
+    return 0 if report["verify"] is None or report["verify"]["ok"] else 1

@@ -111,12 +111,13 @@ def cached_json(path: str | os.PathLike, key: str, value: Any,
     return report, False
 
 
-def claim_folder(folder: str | os.PathLike, marker: str, settings: dict[str, Any], what: str) -> None:
+def claim_folder(folder: str | os.PathLike, marker: str, settings: dict[str, Any], what: str,
+                 describe: Callable[[dict[str, Any]], str] = str) -> None:
     """Make ``folder`` hold ``what`` made with ``settings`` (recorded in ``folder/marker``).
 
     A folder whose marker records other settings, or a non-empty folder without the marker
     (made by something else), is refused with a :class:`~hltp.errors.UserError`, so a rerun
-    never mixes its outputs with another's.
+    never mixes its outputs with another's; ``describe`` words the recorded settings for it.
     """
     folder = Path(folder)
     path = folder / marker
@@ -126,7 +127,7 @@ def claim_folder(folder: str | os.PathLike, marker: str, settings: dict[str, Any
         except ValueError:
             raise UserError(f"{path}: unreadable; remove {folder} or choose another --out") from None
         if previous != json.loads(json.dumps(settings)):
-            raise UserError(f"{folder}: holds {what} made with other options ({previous}); "
+            raise UserError(f"{folder}: holds {what} made with other options ({describe(previous)}); "
                             "rerun with those or choose another --out")
     elif folder.exists() and any(folder.iterdir()):
         raise UserError(f"{folder}: exists and is not {what} folder (no {marker}); choose another --out")

@@ -14,9 +14,8 @@ from typing import Callable
 from hltp.experiments.budget import MeasureConfig
 from hltp.experiments.measure import checkpoint_stamp, is_measured, latency_ms, measure_run
 from hltp.io import atomic_write_json, atomic_write_text
-from hltp_export.onnx import ExportError, export_onnx, verify_onnx, verify_streaming
-from hltp_export.runs import load_run
-from hltp_export.samples import data_batch
+from hltp_export.onnx import ExportError
+from hltp_export.run_export import RunExportConfig, export_run
 
 VERIFY_SAMPLES = 64
 PRESET = "fp32"
@@ -24,10 +23,11 @@ PRESET = "fp32"
 
 def export_student(run: Path, data: Path, out: Path, log: Callable[[str], None]) -> dict[str, dict]:
     """``student.onnx`` (sequence) and ``student_step.onnx`` (streaming), both verified with
-    onnxruntime against PyTorch; their reports as ``export_<name>.json``."""
+    onnxruntime against PyTorch (:func:`hltp_export.run_export.export_run`); their reports
+    as ``export_<name>.json``, reused while the checkpoint is unchanged and parity held."""
     stamp = checkpoint_stamp(run)
     reports = {}
-    for name, streaming in (("student", False), ("student_step", True)):
+    for name, graph in (("student", "features"), ("student_step", "streaming")):
         onnx_path, report_path = out / f"{name}.onnx", out / f"export_{name}.json"
         if onnx_path.exists() and report_path.exists():
             previous = json.loads(report_path.read_text())
@@ -35,18 +35,15 @@ def export_student(run: Path, data: Path, out: Path, log: Callable[[str], None])
                 log(f"export {name}: done, reusing {onnx_path}")
                 reports[name] = previous
                 continue
-        loaded = load_run(run)
-        batch = data_batch(data, VERIFY_SAMPLES)
+        cfg = RunExportConfig(graph=graph, verify=True, samples=VERIFY_SAMPLES, data=data)
         try:
-            report = export_onnx(loaded.model, batch, onnx_path, streaming=streaming)
+            report = export_run(run, onnx_path, cfg)
         except ExportError as e:
             raise RuntimeError(f"the demo's student did not export: {e}") from e
-        check = verify_streaming if streaming else verify_onnx
-        report.verify = check(loaded.model, onnx_path, batch, source=f"{data} (test)").to_dict()
-        reports[name] = {**report.to_dict(), "stamp": stamp}
+        reports[name] = {**report, "stamp": stamp}
         atomic_write_json(report_path, reports[name])
-        log(f"export {name}: {onnx_path} ({report.size_bytes / 1e3:.0f} kB), onnxruntime parity "
-            f"{'ok' if report.verify['ok'] else 'FAILED'} on {VERIFY_SAMPLES} test samples")
+        log(f"export {name}: {onnx_path} ({report['size_bytes'] / 1e3:.0f} kB), onnxruntime parity "
+            f"{'ok' if report['verify']['ok'] else 'FAILED'} on {VERIFY_SAMPLES} test samples")
     return reports
 
 

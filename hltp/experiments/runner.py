@@ -62,7 +62,7 @@ class Runner:
 
     def _check_folder(self) -> None:
         claim_folder(self.out, "experiment.json", {"budget": asdict(self.budget), "data_hash": self.data_hash},
-                     "an experiment")
+                     "an experiment", lambda was: f"budget {was['budget']['name']!r} on data {was['data_hash']}")
 
     def start_experiment(self) -> None:
         self.commands, self._done = [], set()
