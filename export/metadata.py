@@ -41,15 +41,14 @@ from typing import Any
 import fasnn
 import hltp
 from hltp.config import to_dict
+from hltp.data.batch import STEP_S
 from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
 from hltp.io import atomic_open
+from hltp.models.output import TRAJ_FIELDS
 from hltp_export.samples import model_hist_steps
 from hltp_export.tracks import INPUT_DOCS as TRACKS_INPUT_DOCS
 
-STEP_S = 0.2
-TRAJ_LAYOUT = ("mu_x", "mu_y", "sigma_x", "sigma_y", "rho")
-
-TRAJ_DOC = ("(B, M, T_f, 5) per mode m and future step k (k + 1) * 0.2 s ahead: mu_x, mu_y (metres, "
+TRAJ_DOC = (f"(B, M, T_f, 5) per mode m and future step k (k + 1) * {STEP_S:g} s ahead: mu_x, mu_y (metres, "
             "relative to the target's present position, x lateral + right, y longitudinal + driving "
             "direction), sigma_x, sigma_y (m, > 0), rho (correlation, |rho| < 1); mode m = lon * n_lat + lat")
 
@@ -120,7 +119,7 @@ def graph_metadata(kind: str, model_config: dict[str, Any], *, graph: str, hist_
         "sample_rate_hz": f"{1 / STEP_S:g}",
         "history_steps": str(hist_steps),
         "future_steps": str(fut_steps),
-        "traj_layout": ",".join(TRAJ_LAYOUT),
+        "traj_layout": ",".join(TRAJ_FIELDS),
         "mode_order": "m = lon * n_lat + lat",
         "lat_classes": json.dumps(list(LAT_NAMES[:n_lat])),
         "lon_classes": json.dumps(list(LON_NAMES[:n_lon])),

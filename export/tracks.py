@@ -51,7 +51,7 @@ import torch
 from torch import Tensor, nn
 
 from hltp.config import from_dict
-from hltp.data.batch import GRID_CELLS, GRID_ROWS, TrajBatch
+from hltp.data.batch import GRID_CELLS, GRID_ROWS, STEP_S, TrajBatch
 from hltp.data.dataset import open_prepared
 from hltp.data.grid import CELL_LENGTH_M, GRID_RANGE_M
 from hltp.data.scene import HEADING_MIN_STEP_M, KMH, VisualPoolingConfig
@@ -61,7 +61,6 @@ from hltp_export.onnx import (ExportError, ExportReport, FlatPredictor, VerifyRe
 from hltp_export.adapters import export_view
 from hltp_export.samples import data_samples, model_hist_steps, repeat_to
 
-STEP_S = 0.2
 INPUT_NAMES = ("target_xy", "neighbour_xy", "neighbour_lane", "neighbour_mask")
 INPUT_DOCS = {
     "target_xy": "(B, T_h, 2) the target's positions (m) at 5 Hz, oldest first, the present last; "

@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from hltp.training.checkpoint import load_model
-from hltp.data.batch import TrajBatch
+from hltp.data.batch import STEP_S, TrajBatch
 from hltp.data.dataset import open_prepared
 from hltp.data.loader import iter_batches, subsample
 from hltp.data.transforms import with_missing
@@ -33,7 +33,10 @@ from hltp.runtime.precision import autocast
 from hltp.runtime.progress import progress as progress_bar
 from hltp.training.run_config import check_data_fits, model_lengths
 
+# HLTP++(h): the last half of the 16-point (3 s) history, 8 points; the paper calls the
+# window by half the full span, (2 * 8 - 1) steps of 0.2 s / 2 = 1.5 s.
 HALF_HISTORY_STEPS = 8
+HALF_HISTORY_S = (2 * HALF_HISTORY_STEPS - 1) * STEP_S / 2
 SCORED_MULTIMODAL = "most likely predicted maneuver (argmax of predicted lon x lat probabilities)"
 SCORED_UNIMODAL = "the single predicted mode"
 
@@ -120,7 +123,7 @@ def history_label(missing_s: float | None, half_history: bool) -> str:
     >>> history_label(None, False), history_label(1.2, False), history_label(0.4, True)
     ('full', '1.2 s missing', '0.4 s missing, last 1.5 s')
     """
-    parts = ([f"{missing_s:g} s missing"] if missing_s else []) + (["last 1.5 s"] if half_history else [])
+    parts = ([f"{missing_s:g} s missing"] if missing_s else []) + ([f"last {HALF_HISTORY_S:g} s"] if half_history else [])
     return ", ".join(parts) or "full"
 
 

@@ -23,10 +23,9 @@ from torch import nn
 from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
 from hltp.errors import UserError
 from hltp.io import atomic_open
-from hltp.models.output import Prediction
+from hltp.data.schema import FRAME_PERIOD_S
+from hltp.models.output import TRAJ_FIELDS, Prediction
 
-FRAME_HZ = 10.0
-TRAJ_FIELDS = ("mu_x", "mu_y", "sigma_x", "sigma_y", "rho")
 SUFFIXES = (".parquet", ".csv")
 
 
@@ -43,7 +42,7 @@ def prediction_rows(pred: Prediction, keys: dict[str, np.ndarray], *, recordings
         "split": np.full(b * m, split), "sample": rep(sample),
         "recording": rep(np.asarray(recordings, dtype=object)[keys["recording"]]),
         "vehicle": rep(keys["vehicle"]), "frame": rep(keys["frame"]),
-        "time_s": rep(keys["frame"] / FRAME_HZ), "mode": np.tile(np.arange(m), b),
+        "time_s": rep(keys["frame"] * FRAME_PERIOD_S), "mode": np.tile(np.arange(m), b),
     }
     if pred.lat_prob is None:
         cols["lat"] = cols["lon"] = np.full(b * m, None, dtype=object)
@@ -57,7 +56,7 @@ def prediction_rows(pred: Prediction, keys: dict[str, np.ndarray], *, recordings
             names = LAT_NAMES if name == "lat" else LON_NAMES
             for j, value in enumerate(p.detach().cpu().numpy().T):
                 cols[f"{name}_prob_{names[j]}"] = rep(value)
-    flat = traj.reshape(b * m, t_f, 5)
+    flat = traj.reshape(b * m, t_f, len(TRAJ_FIELDS))
     for f, field in enumerate(TRAJ_FIELDS):
         for k in range(t_f):
             cols[f"{field}_{k + 1}"] = flat[:, k, f]

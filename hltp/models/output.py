@@ -14,8 +14,10 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
-# Last axis of Prediction.traj.
-MU_X, MU_Y, SIGMA_X, SIGMA_Y, RHO = range(5)
+# Last axis of Prediction.traj: its names (the columns of 'hltp predict', an ONNX graph's
+# traj_layout) and their positions.
+TRAJ_FIELDS = ("mu_x", "mu_y", "sigma_x", "sigma_y", "rho")
+MU_X, MU_Y, SIGMA_X, SIGMA_Y, RHO = range(len(TRAJ_FIELDS))
 
 
 @dataclass

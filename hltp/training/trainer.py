@@ -35,17 +35,18 @@ from hltp.runtime.progress import progress, write
 from hltp.training.run_config import RunConfig
 
 
-def objective_weights(objective: nn.Module, model: nn.Module) -> dict[str, float]:
-    """Small learnable parameters of the objective outside the model (KDM log-variances)."""
-    model_params = {id(p) for p in model.parameters()}
-    out = {}
-    for name, p in objective.named_parameters():
-        if id(p) in model_params or not p.requires_grad or p.numel() > 8:
-            continue
-        values = p.detach().flatten().tolist()
-        for i, v in enumerate(values):
-            out[f"param_{name}" + (f"_{i}" if len(values) > 1 else "")] = v
-    return out
+# The objective's own learned loss weights, by the attribute that holds them (KDM's
+# log-variances, hltp.training.distill.KDMDistiller.log_var), logged each epoch.
+LOSS_WEIGHTS = "log_var"
+
+
+def objective_weights(objective: nn.Module) -> dict[str, float]:
+    """``param_log_var[_i]`` -> value of the objective's learned loss weights (none: ``{}``)."""
+    p = getattr(objective, LOSS_WEIGHTS, None)
+    if not isinstance(p, nn.Parameter):
+        return {}
+    values = p.detach().flatten().tolist()
+    return {f"param_{LOSS_WEIGHTS}" + (f"_{i}" if len(values) > 1 else ""): v for i, v in enumerate(values)}
 
 
 def split_indices(tc, n_train: int, n_val: int) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +232,7 @@ class Trainer:
                 row = {"epoch": self.epoch + 1, "global_step": 0, "lr": 0.0}  # first columns, set below
                 row |= self._train_epoch()
                 row |= self.validate()
-                row |= objective_weights(self.objective, self.model)
+                row |= objective_weights(self.objective)
                 row["global_step"], row["lr"] = self.global_step, self.last_lr
                 self.history.append(row)
                 self.epoch, self.step_in_epoch = self.epoch + 1, 0
