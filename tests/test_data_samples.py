@@ -7,7 +7,7 @@ import pytest
 
 from hltp.data.grid import neighbour_grid
 from hltp.data.maneuvers import ManeuverConfig, lateral_labels, longitudinal_labels
-from hltp.data.prepare import PrepareConfig, build_index
+from hltp.data.prepare import PrepareConfig, write_prepared
 from hltp.data.samples import SampleConfig, lookup_rows, sample_rows, segment_bounds
 from hltp.data.schema import FT, Tracks
 from hltp.data.splits import SplitConfig, assign_splits, parse_splits
@@ -200,7 +200,14 @@ def test_grid_many_samples_dense_lane_matches_loop():
         np.testing.assert_array_equal(grid[s], want)
 
 
-def test_neighbour_without_full_history_or_in_other_split_is_empty():
+def train_split(t: Tracks, cfg: PrepareConfig, folder) -> tuple[np.ndarray, np.ndarray]:
+    """``(target rows, (S, 39) neighbour rows)`` of the train split as ``hltp prepare`` writes them."""
+    folder.mkdir()
+    write_prepared(t, None, cfg, folder)
+    return np.load(folder / "train" / "target.npy"), np.load(folder / "train" / "nbrs.npy")
+
+
+def test_neighbour_without_full_history_or_in_other_split_is_empty(tmp_path):
     frames = np.arange(0, 150)
     vehicles = [
         {"id": 1, "frames": frames, "x": 0.0, "y": frames * 2.0, "lane": 2},
@@ -210,15 +217,17 @@ def test_neighbour_without_full_history_or_in_other_split_is_empty():
     ]
     t = make_tracks(vehicles)
     cfg = PrepareConfig(splits=SplitConfig(percent=(70, 10, 20)))  # ids 1..7 train, 10 test
-    index = build_index(t, None, cfg)
-    first = np.flatnonzero((t.vehicle[index.table.target] == 1) & (t.frame[index.table.target] == 30))[0]
-    cells = {c: int(t.vehicle[index.nbrs[first, c]]) for c in np.flatnonzero(index.nbrs[first] >= 0)}
+    target, nbrs = train_split(t, cfg, tmp_path / "same")
+    first = np.flatnonzero((t.vehicle[target] == 1) & (t.frame[target] == 30))[0]
+    cells = {c: int(t.vehicle[nbrs[first, c]]) for c in np.flatnonzero(nbrs[first] >= 0)}
     # id 2 ahead (row 7), id 3 (starts at frame 20: no 3 s history at 30) empty, id 10 other split.
     assert cells == {13 + 7: 2}
-    later = np.flatnonzero((t.vehicle[index.table.target] == 1) & (t.frame[index.table.target] == 50))[0]
-    assert {int(t.vehicle[index.nbrs[later, c]]) for c in np.flatnonzero(index.nbrs[later] >= 0)} == {2, 3}
-    mixed = build_index(t, None, PrepareConfig(splits=SplitConfig(neighbours_same_split=False)))
-    assert int(t.vehicle[mixed.nbrs[first, 26 + 9]]) == 10
+    later = np.flatnonzero((t.vehicle[target] == 1) & (t.frame[target] == 50))[0]
+    assert {int(t.vehicle[nbrs[later, c]]) for c in np.flatnonzero(nbrs[later] >= 0)} == {2, 3}
+    mixed_target, mixed = train_split(t, PrepareConfig(splits=SplitConfig(neighbours_same_split=False)),
+                                      tmp_path / "mixed")
+    np.testing.assert_array_equal(mixed_target, target)
+    assert int(t.vehicle[mixed[first, 26 + 9]]) == 10
 
 
 def test_splits_by_vehicle_are_disjoint_and_follow_ids():

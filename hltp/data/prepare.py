@@ -72,14 +72,6 @@ class SampleTable:
 
 
 @dataclass
-class SampleIndex:
-    """A :class:`SampleTable` with its (S, 39) neighbour rows, -1 empty (in memory)."""
-
-    table: SampleTable
-    nbrs: np.ndarray
-
-
-@dataclass
 class PrepareResult:
     out: Path
     cache_hit: bool
@@ -160,13 +152,6 @@ def neighbour_rows(ctx: _Context, table: SampleTable, sel: np.ndarray) -> np.nda
         keep = serves >= 0
     flat[cells[~keep]] = EMPTY
     return nbrs
-
-
-def build_index(tracks: Tracks, preset: PresetSamples | None, cfg: PrepareConfig) -> SampleIndex:
-    """All samples of ``tracks`` (sorted by recording, vehicle, frame), in memory."""
-    ctx = _Context(tracks, cfg)
-    table = sample_table(ctx, preset)
-    return SampleIndex(table, neighbour_rows(ctx, table, np.arange(len(table.target))))
 
 
 def _class_counts(labels: np.ndarray, names: tuple[str, ...], n: int) -> dict[str, int]:

@@ -49,9 +49,3 @@ def cell(values: Sequence[float], digits: int = 3) -> str:
     if len(set(values)) < 2:  # one seed, or a deterministic model (CV) scored once per seed
         return f"{m:.{digits}f}"
     return f"{m:.{digits}f} ± {s:.{digits}f}"
-
-
-def spread_note(values: Sequence[float], reference: Sequence[float]) -> str:
-    """The table's mark for a row against its reference row: ``≈`` within the spread."""
-    within = within_spread(values, reference)
-    return {None: "", True: WITHIN_MARK, False: ""}[within]

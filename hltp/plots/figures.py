@@ -94,36 +94,6 @@ def mixture_density(pred: Prediction, i: int, xs: np.ndarray, ys: np.ndarray) ->
     return (w[:, None, None, None] * log_p.exp()).sum((0, 1)).numpy()
 
 
-def plot_predictions(predictions: dict[str, Prediction], hist: torch.Tensor, fut: torch.Tensor,
-                     out: str | Path, samples: list[int] | None = None) -> Path:
-    """One panel per sample: history, true future, each model's most likely mode and heat map.
-
-    ``predictions`` maps a model name to its :class:`Prediction` on the same batch;
-    the first one's mixture is drawn as the heat map.
-    """
-    plt = _pyplot()
-    samples = samples if samples is not None else list(range(min(4, len(hist))))
-    fig, axes = plt.subplots(len(samples), 1, figsize=(10, 2.2 * len(samples)), squeeze=False)
-    names = list(predictions)
-    for ax, i in zip(axes[:, 0], samples):
-        h, f = hist[i].cpu().numpy(), fut[i].cpu().numpy()
-        ys = np.linspace(min(h[:, 1].min(), f[:, 1].min()) - 10, f[:, 1].max() + 25, 240)
-        xs = np.linspace(-6.0, 6.0, 80)
-        dens = mixture_density(predictions[names[0]], i, xs, ys)
-        ax.imshow(np.log10(dens.T + 1e-6), extent=(ys[0], ys[-1], xs[-1], xs[0]), aspect="auto",
-                  cmap="magma", vmin=-4, vmax=max(-3.5, float(np.log10(dens.max() + 1e-6))))
-        ax.plot(h[:, 1], h[:, 0], "w.-", lw=1.5, label="history")
-        ax.plot(f[:, 1], f[:, 0], ".-", color="cyan", lw=1.5, label="true future")
-        for name in names:
-            ml = predictions[name].most_likely()[i].detach().cpu().numpy()
-            ax.plot(ml[:, 1], ml[:, 0], "-", lw=1.5, label=f"{name} most likely")
-        ax.set(ylabel="lateral x (m)")
-        ax.set_title(f"sample {i} (heat map: {names[0]} mixture)", fontsize=8)
-    axes[-1, 0].set(xlabel="longitudinal y (m)")
-    axes[0, 0].legend(fontsize=7, loc="upper left", ncol=2 + len(names))
-    return save_figure(fig, out)
-
-
 def _loss_scale(ax) -> str:
     """Symlog when the plotted losses span more than a decade (early losses can be orders of
     magnitude above late ones, and an NLL may be negative), else linear, whose ticks stay

@@ -88,14 +88,3 @@ def shutdown(env: DistEnv, clean: bool = True) -> None:
             if clean:
                 dist.barrier()
             dist.destroy_process_group()
-
-
-def broadcast_object(env: DistEnv, obj):
-    """``obj`` from rank 0 on every rank (e.g. a decision only rank 0 can make)."""
-    if not env.distributed:
-        return obj
-    import torch.distributed as dist
-
-    box = [obj]
-    dist.broadcast_object_list(box, src=0)
-    return box[0]
