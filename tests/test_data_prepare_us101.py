@@ -62,6 +62,6 @@ def test_us101_constant_velocity_rmse_matches_readme(us101, tmp_path):
                       "--json", str(report), "--no-progress"]) == 0
     result = json.loads(report.read_text())
     assert result["samples"] == README_SAMPLES
-    for got, want in zip(result["rmse_m"], README_CV_RMSE_M, strict=True):
-        assert abs(got - want) <= 0.02 * want, (result["rmse_m"], README_CV_RMSE_M)
+    # Constant velocity is deterministic: the README's figures to their 3 decimals.
+    assert tuple(round(r, 3) for r in result["rmse_m"]) == README_CV_RMSE_M, result["rmse_m"]
     assert result["rmse_avg_m"] == pytest.approx(np.mean(result["rmse_m"]), rel=1e-6)

@@ -99,6 +99,18 @@ def test_every_model_trains_a_step_under_cpu_bf16_autocast(kind):
         grads[precision] = {n: p.grad for n, p in model.named_parameters() if p.grad is not None}
     assert grads["bf16"].keys() == grads["fp32"].keys() and grads["fp32"]
     assert all(torch.isfinite(g).all() for g in grads["bf16"].values())
+    # bf16 keeps 8 significant bits (relative rounding 2**-8, 0.4 %) per operation; through a
+    # whole model and its loss the error grows, so: the whole gradient within 3 % of fp32's in
+    # norm, each parameter's within 10 % of its own norm, plus 1e-3 of the largest norm for a
+    # gradient that is nearly zero in fp32 (a bias before a normalization layer).
+    fp32, bf16 = grads["fp32"], grads["bf16"]
+    diff = torch.cat([(bf16[n].float() - g).flatten() for n, g in fp32.items()])
+    whole = torch.cat([g.flatten() for g in fp32.values()])
+    assert diff.norm() <= 0.03 * whole.norm()
+    floor = 1e-3 * max(g.norm() for g in fp32.values())
+    far = {n: f"{(bf16[n].float() - g).norm() / g.norm():.3f}" for n, g in fp32.items()
+           if (bf16[n].float() - g).norm() > 0.1 * g.norm() + floor}
+    assert not far, far
 
 
 def test_fusion_attention_under_bf16_autocast_matches_fp32():

@@ -117,7 +117,7 @@ def test_velocity_anchor_starts_on_the_constant_velocity_line():
 def test_default_size_is_the_papers():
     model = Teacher()
     n = model.num_parameters()
-    assert abs(n - 453_450) / 453_450 < 0.01, n  # paper: 453.45 K
+    assert n == 453_431  # exact; the paper reports 453.45 K
     assert {name for name, _ in model.named_children()} == {"temporal", "spatial", "fusion", "decoder"}
     with torch.no_grad():
         assert_valid_prediction(model.eval()(synthetic_batch(2)), 2, 6)

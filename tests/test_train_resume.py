@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -40,31 +38,34 @@ def final_state(out: Path) -> dict[str, torch.Tensor]:
 def test_sigkill_mid_epoch_then_resume_matches_uninterrupted(tmp_path):
     killed = tmp_path / "killed"
     script = tmp_path / "child.py"
+    # The child kills itself with SIGKILL right after its first mid-epoch checkpoint of epoch 2
+    # (6 steps an epoch, one every 2 steps: after step 2 of epoch 2), so the kill lands at the
+    # same step however loaded the machine is.
     script.write_text(textwrap.dedent(f"""
-        import sys
+        import os, signal, sys
         sys.path.insert(0, {str(TESTS)!r})
         import tiny_registry
         from hltp.training.runs import TrainRequest, train
+        from hltp.training.trainer import Trainer
+
+        save = Trainer.save
+
+        def save_then_die(self, finished=False):
+            save(self, finished)
+            if self.epoch == 1 and self.step_in_epoch > 0:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+        Trainer.save = save_then_die
         train(TrainRequest(kind="teacher", data="memory", out={str(killed)!r}, epochs=3,
-                           batch_size=16, seed=5,
-                           overrides={OVERRIDES + ["objective.sleep_s=0.08"]!r}),
+                           batch_size=16, seed=5, overrides={OVERRIDES!r}),
               registry=tiny_registry, data=tiny_registry.MemoryData())
     """))
-    child = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
-    metrics, ckpt_file = killed / "metrics.csv", killed / "checkpoint.pt"
-    deadline = time.monotonic() + 120
-    epoch_end = None
-    while time.monotonic() < deadline and child.poll() is None:
-        if epoch_end is None and metrics.exists() and len(metrics.read_text().splitlines()) >= 2:
-            epoch_end = ckpt_file.stat().st_mtime_ns  # epoch 1 is done and checkpointed
-        elif epoch_end is not None and ckpt_file.stat().st_mtime_ns != epoch_end:
-            break  # the first mid-epoch checkpoint of epoch 2 is written: we are mid-epoch
-        time.sleep(0.01)
-    os.kill(child.pid, signal.SIGKILL)
-    assert child.wait() == -signal.SIGKILL
+    child = subprocess.run([sys.executable, str(script)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                           timeout=300)
+    assert child.returncode == -signal.SIGKILL
     ckpt = load_checkpoint(killed)
-    assert not ckpt["finished"] and ckpt["epoch"] == 1 and 0 < ckpt["step_in_epoch"] < 6
+    assert not ckpt["finished"] and ckpt["epoch"] == 1 and ckpt["step_in_epoch"] == 2
+    assert len((killed / "metrics.csv").read_text().splitlines()) == 2  # header and epoch 1
 
     history = run_tiny(killed, resume=True)
     reference = run_tiny(tmp_path / "straight")

@@ -6,7 +6,6 @@ so the real training code runs unchanged on it.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import torch
@@ -32,7 +31,6 @@ class TinyConfig:
 
 @dataclass
 class TinyObjectiveConfig:
-    sleep_s: float = 0.0      # slows each step so a test can kill a run mid-epoch
     distill_weight: float = 1.0
 
 
@@ -77,8 +75,6 @@ class TinyObjective(nn.Module):
         return self
 
     def forward(self, batch) -> LossOutput:
-        if self.cfg.sleep_s:
-            time.sleep(self.cfg.sleep_s)
         pred = self.model(batch)
         mse = (pred.means() - batch.fut[:, None]).pow(2).mean()
         man = F.nll_loss(torch.log(pred.lat_prob), batch.lat) + F.nll_loss(torch.log(pred.lon_prob), batch.lon)
