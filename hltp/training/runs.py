@@ -257,7 +257,7 @@ def train_or_reuse(req: TrainRequest, *, label: str, log: Callable[[str], None] 
     runs. ``kwargs`` go to :func:`train` (``registry``, ``data``, ``env``).
     """
     out = Path(req.out)
-    argv = train_argv(replace(req, resume=False))
+    argv = train_argv(req)
     if record and (out / record).exists() and json.loads((out / record).read_text())["command"] != argv:
         raise UserError(f"{out}: was trained by another command ({out / record}); "
                         "remove it or choose another --out")
