@@ -9,6 +9,7 @@ from hltp.io import atomic_write_json
 from hltp.cli.args import (add_batching_arguments, add_data_argument, add_device_argument, add_json_argument,
                            add_precision_argument, add_progress_argument, add_run_argument, add_split_argument,
                            add_threads_argument)
+from hltp.runtime.precision import check_precision
 from hltp.runtime.threads import thread_info
 
 # The evaluation stack (torch) is imported inside run(), not here, so that `hltp --help`
@@ -55,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--max-samples must be >= 0 (0 scores every sample), got {args.max_samples}")
     if args.batch_size < 1:
         raise UserError(f"--batch-size must be >= 1, got {args.batch_size}")
-    resolve_device(args.device)  # no GPU: one clear line before the data is read
+    # no GPU, or bf16 on a CPU without it: one clear line before the data is read
+    check_precision(args.precision, resolve_device(args.device))
     cfg = EvalConfig(split=args.split, missing_s=args.missing, half_history=args.half_history,
                      batch_size=args.batch_size, device=args.device, precision=args.precision,
                      progress=args.progress, max_samples=args.max_samples, seed=args.seed)

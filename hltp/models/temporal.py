@@ -28,14 +28,21 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Size
+from hltp.runtime.precision import run_recurrent
+
 QUARTERS = 4
 
 
 @dataclass
 class TemporalConfig:
-    embed: int = 64    # E
-    hidden: int = 128  # D
-    heads: int = 4
+    embed: Size = 64   # E
+    hidden: Size = 128  # D
+    heads: Size = 4
+
+    def __post_init__(self) -> None:  # ranges first: hltp.config checks them after this
+        if self.heads >= 1 and self.hidden % self.heads:
+            raise ValueError(f"heads = {self.heads} must divide hidden = {self.hidden} (multi-head attention)")
 
 
 def quarter_ends(steps: int) -> list[int]:
@@ -108,7 +115,7 @@ class TemporalEncoder(nn.Module):
         if _capturing_graph():
             # torch.export / ONNX need static shapes: run every row and pad the keys (absent
             # rows are masked, so the outputs are the same; tested).
-            h = self.lstm(F.leaky_relu(self.embed(flat), 0.1))[0][:, ends]  # (B * A, Q, D)
+            h = run_recurrent(self.lstm, F.leaky_relu(self.embed(flat), 0.1))[0][:, ends]  # (B * A, Q, D)
             h = h.view(b, a, QUARTERS, -1).transpose(1, 2).reshape(b * QUARTERS, a, -1)  # (B * Q, A, D)
             absent = (~agent_mask)[:, None].expand(b, QUARTERS, a).reshape(b * QUARTERS, a)  # (B * Q, A)
             attended, _ = self.attention(h[:, :1], h, h, key_padding_mask=absent, need_weights=False)
@@ -119,5 +126,5 @@ class TemporalEncoder(nn.Module):
         rows = run.flatten().nonzero().squeeze(1)  # (P,) present (b, a) rows
         x = F.leaky_relu(self.embed(flat[rows]), 0.1)  # (P, T, E)
         # Only the quarter ends are read, so only there does the target attend.
-        h = self.lstm(x)[0][:, ends]  # (P, Q, D)
+        h = run_recurrent(self.lstm, x)[0][:, ends]  # (P, Q, D)
         return attend_present(self.attention, h, rows, agent_mask)
