@@ -18,8 +18,6 @@ from typing import IO, Any, Callable, Iterator
 
 from hltp.errors import UserError
 
-from hltp.errors import UserError
-
 
 # The flags through which every command names what it writes (a folder or a file).
 OUTPUT_FLAGS = ("out", "json")
