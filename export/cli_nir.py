@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from hltp.cli.args import add_run_argument, add_threads_argument
+from hltp.cli.args import add_out_argument, add_run_argument, add_threads_argument
 
 # The exporter (torch, nir) is imported inside run(), not here, so that `hltp-export --help`
 # does not import torch.
@@ -24,7 +24,7 @@ def register(subparsers) -> None:
         ),
     )
     add_run_argument(p)
-    p.add_argument("--out", required=True, metavar="FILE.nir", help="NIR (HDF5) file to write")
+    add_out_argument(p, folder=False, metavar="FILE.nir", help="NIR (HDF5) file to write")
     p.add_argument("--decoder-out", default=None, metavar="FILE.nir",
                    help="also write the spiking decoder's graph (Affine, recurrent LIF, Affine, LI) here")
     p.add_argument("--check", action=argparse.BooleanOptionalAction, default=True,

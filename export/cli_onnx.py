@@ -9,7 +9,8 @@ import sys
 
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
-from hltp.cli.args import add_data_argument, add_json_argument, add_run_argument, add_threads_argument
+from hltp.cli.args import (add_data_argument, add_json_argument, add_out_argument, add_run_argument,
+                           add_threads_argument)
 from hltp.runtime.threads import thread_info
 
 # The exporter (torch, onnx, onnxruntime) is imported inside run(), not here, so that
@@ -32,7 +33,7 @@ def register(subparsers) -> None:
         ),
     )
     add_run_argument(p)
-    p.add_argument("--out", required=True, metavar="FILE.onnx", help="ONNX file to write")
+    add_out_argument(p, folder=False, metavar="FILE.onnx", help="ONNX file to write")
     p.add_argument("--opset", type=int, default=None, metavar="N",
                    help="ONNX opset, 18 or newer (default: the exporter's, 20 with torch 2.13)")
     p.add_argument("--inputs", choices=["features", "tracks"], default="features",

@@ -89,3 +89,21 @@ def test_threads_refuses_what_is_not_a_positive_whole_number(text, capsys):
     with pytest.raises(SystemExit):
         p.parse_args(["--threads", text])
     assert "--threads" in capsys.readouterr().err
+
+
+def test_out_says_whether_it_is_a_folder_for_every_command_that_writes_one():
+    parser, exporter = build_parser(), export_parser()
+    folders = {name: parser.parse_args(argv).out_is_folder for name, argv in {
+        "simulate": ["simulate", "--out", "o"], "prepare": ["prepare", "--format", "csv", "--input", "i", "--out", "o"],
+        "train": ["train", "teacher", "--data", "d", "--out", "o"], "demo": ["demo"],
+        "experiment": ["experiment", "comparison", "--data", "d", "--out", "o"],
+        "plot": ["plot", "r", "--data", "d", "--out", "o"],
+        "predict": ["predict", "r", "--data", "d", "--out", "o.csv"],
+        "checkpoint": ["checkpoint", "convert", "r"]}.items()}
+    folders |= {name: exporter.parse_args([name, "r", "--out", "o"]).out_is_folder for name in ("onnx", "nir")}
+    assert folders == {"simulate": True, "prepare": True, "train": True, "demo": True, "experiment": True,
+                       "plot": True, "predict": False, "checkpoint": False, "onnx": False, "nir": False}
+    assert parser.parse_args(["demo"]).out == "demo"
+    outs = {name for name, p in COMMANDS.items() if _option(p, "--out")}
+    assert outs == {"simulate", "prepare", "train", "demo", "experiment", "plot", "predict", "checkpoint convert",
+                    "export onnx", "export nir"}

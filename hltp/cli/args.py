@@ -34,6 +34,14 @@ def add_run_argument(p: argparse.ArgumentParser, *, optional: bool = False, help
     p.add_argument("run", metavar="RUN", help=help, **({"nargs": "?"} if optional else {}))
 
 
+def add_out_argument(p: argparse.ArgumentParser, *, folder: bool, metavar: str, help: str,
+                     required: bool = True, default: str | None = None) -> None:
+    """``--out PATH`` (``args.out``): what the command writes, a ``folder`` or a file, which
+    :func:`hltp.cli.run_command` checks can be created before any work (``args.out_is_folder``)."""
+    p.add_argument("--out", required=required, default=default, metavar=metavar, help=help)
+    p.set_defaults(out_is_folder=folder)
+
+
 def add_data_argument(p: argparse.ArgumentParser, *, required: bool = True, help: str = PREPARED_HELP) -> None:
     """``--data DIR`` (``args.data``): a prepared dataset, required or None by default."""
     p.add_argument("--data", required=required, default=None, metavar="DIR", help=help)

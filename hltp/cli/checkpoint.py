@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from hltp.cli.args import add_run_argument
+from hltp.cli.args import add_out_argument, add_run_argument
 from hltp.errors import UserError
 
 # The checkpoint module (torch) is imported inside run(), not here, so that `hltp --help`
@@ -30,8 +30,8 @@ def register(subparsers) -> None:
     add_run_argument(c)
     c.add_argument("--trust-checkpoint", action="store_true",
                    help="confirm that you trust the file: converting it unpickles it fully")
-    c.add_argument("--out", metavar="FILE.pt", default=None,
-                   help="write the converted checkpoint here instead of in place")
+    add_out_argument(c, folder=False, required=False, metavar="FILE.pt",
+                     help="write the converted checkpoint here instead of in place")
     c.set_defaults(func=run)
 
 

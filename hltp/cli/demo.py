@@ -6,7 +6,7 @@ import argparse
 import time
 
 from hltp.demo.options import DemoConfig
-from hltp.cli.args import add_progress_argument, add_threads_argument
+from hltp.cli.args import add_out_argument, add_progress_argument, add_threads_argument
 
 # The pipeline (torch) is imported inside run(), not here, so that `hltp --help` does not
 # import torch; the defaults shown come from the light hltp.demo.options.
@@ -26,7 +26,8 @@ def register(subparsers) -> None:
             "minutes on 2 CPU cores; rerunning reuses every finished step and says 'done' for it."
         ),
     )
-    p.add_argument("--out", default="demo", help="output folder (default: demo)")
+    add_out_argument(p, folder=True, required=False, default="demo", metavar="DIR",
+                     help="output folder (default: demo)")
     p.add_argument("--minutes", type=float, default=d.minutes, help=f"simulated minutes (default {d.minutes:g})")
     p.add_argument("--epochs", type=int, default=d.epochs, help=f"epochs per model (default {d.epochs})")
     p.add_argument("--cslstm-epochs", type=int, default=d.cslstm_epochs,
@@ -37,7 +38,7 @@ def register(subparsers) -> None:
                    help=f"training samples used per epoch, 0 = all (default {d.max_train_samples})")
     add_progress_argument(p)
     add_threads_argument(p)
-    p.set_defaults(func=run, out_is_folder=True)
+    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,8 +8,8 @@ import time
 from hltp.errors import UserError
 from hltp.experiments import EXPERIMENTS
 from hltp.experiments.budget import BUDGETS, get_budget
-from hltp.cli.args import (add_config_argument, add_data_argument, add_device_argument, add_progress_argument,
-                           add_threads_argument)
+from hltp.cli.args import (add_config_argument, add_data_argument, add_device_argument, add_out_argument,
+                           add_progress_argument, add_threads_argument)
 
 # The experiment runner (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.
@@ -30,7 +30,7 @@ def register(subparsers) -> None:
     p.add_argument("name", choices=[*EXPERIMENTS, "all"], metavar="NAME",
                    help=f"one of {', '.join(EXPERIMENTS)}, or all")
     add_data_argument(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
+    add_out_argument(p, folder=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
     p.add_argument("--budget", default="cpu", choices=list(BUDGETS),
                    help="tiny: seconds (a smoke test); cpu: about an hour for all on 2 cores; "
                         "paper: the paper's recipe (default: cpu)")
@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     add_device_argument(p)
     add_threads_argument(p)
     add_progress_argument(p, default=False, help="show progress bars (default: off)")
-    p.set_defaults(func=run, out_is_folder=True)
+    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

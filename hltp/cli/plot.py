@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.errors import UserError
-from hltp.cli.args import add_data_argument, add_split_argument, add_threads_argument
+from hltp.cli.args import add_data_argument, add_out_argument, add_split_argument, add_threads_argument
 
 # The plotting stack (torch, matplotlib) is imported inside run(), not here, so that
 # `hltp --help` does not import torch.
@@ -26,7 +26,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("runs", nargs="+", metavar="RUN", help="run folders of 'hltp train'")
     add_data_argument(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="folder for the figures")
+    add_out_argument(p, folder=True, metavar="DIR", help="folder for the figures")
     p.add_argument("--samples", type=int, default=3, help="test samples drawn per figure (default: 3)")
     p.add_argument("--eval-samples", type=int, default=2000,
                    help="test samples scored for rmse_horizon.png, 0 = all (default: 2000)")
@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     add_threads_argument(p)
     p.add_argument("--experiment", action="append", default=[], metavar="missing.json",
                    help="also draw the missing-data curve of this 'hltp experiment missing' JSON")
-    p.set_defaults(func=run, out_is_folder=True)
+    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,8 +8,8 @@ from pathlib import Path
 from hltp.errors import UserError
 from hltp.runtime.progress import progress
 from hltp.training.run_config import check_data_fits
-from hltp.cli.args import (add_batching_arguments, add_data_argument, add_device_argument, add_progress_argument,
-                           add_run_argument, add_split_argument, add_threads_argument)
+from hltp.cli.args import (add_batching_arguments, add_data_argument, add_device_argument, add_out_argument,
+                           add_progress_argument, add_run_argument, add_split_argument, add_threads_argument)
 
 # The model and data stack (torch, pandas) is imported inside run(), not here, so that
 # `hltp --help` does not import torch.
@@ -30,8 +30,8 @@ def register(subparsers) -> None:
     add_run_argument(p, help="run folder written by 'hltp train'")
     add_data_argument(p)
     add_split_argument(p, help="split to predict")
-    p.add_argument("--out", required=True, metavar="FILE.parquet|FILE.csv",
-                   help="table to write (format from the suffix)")
+    add_out_argument(p, folder=False, metavar="FILE.parquet|FILE.csv",
+                     help="table to write (format from the suffix)")
     add_batching_arguments(p, "predict")
     add_device_argument(p)
     add_progress_argument(p, help="show a progress bar (TQDM_DISABLE=1 also turns it off)")

@@ -12,7 +12,8 @@ from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
 from hltp.data.readers.options import ReadOptions
 from hltp.data.splits import parse_splits
 from hltp.errors import UserError
-from hltp.cli.args import add_config_argument, add_progress_argument, add_set_argument, add_threads_argument
+from hltp.cli.args import (add_config_argument, add_out_argument, add_progress_argument, add_set_argument,
+                           add_threads_argument)
 
 # The preparation pipeline (torch; pandas for the readers) is imported inside build_config()
 # and run(), not here, so that `hltp --help` does not import torch; the reading flags come
@@ -55,7 +56,7 @@ def register(subparsers) -> None:
                    help="input format")
     p.add_argument("--input", required=True, nargs="+", metavar="PATH",
                    help="input files or folders")
-    p.add_argument("--out", required=True, metavar="DIR", help="prepared dataset folder")
+    add_out_argument(p, folder=True, metavar="DIR", help="prepared dataset folder")
     add_config_argument(p, help="TOML with [read], [samples], [maneuvers], [splits], [pooling] tables")
     p.add_argument("--splits", metavar="TRAIN,VAL,TEST",
                    help="percent of each recording's vehicles per split, in order of vehicle id "
@@ -83,7 +84,7 @@ def register(subparsers) -> None:
     add_progress_argument(p, help="progress bars")
     _read_option_flags(p)
     add_threads_argument(p)
-    p.set_defaults(func=run, out_is_folder=True)
+    p.set_defaults(func=run)
 
 
 def build_config(args: argparse.Namespace):

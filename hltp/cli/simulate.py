@@ -7,7 +7,8 @@ import time
 
 from hltp.config import read_toml, resolve
 from hltp.data.simulate.config import SimulationConfig
-from hltp.cli.args import add_config_argument, add_progress_argument, add_set_argument, add_threads_argument
+from hltp.cli.args import (add_config_argument, add_out_argument, add_progress_argument, add_set_argument,
+                           add_threads_argument)
 
 # The simulator and its writer (torch, through hltp.data.schema) are imported inside run(),
 # not here, so that `hltp --help` does not import torch.
@@ -26,7 +27,7 @@ def register(subparsers) -> None:
             "Read it with 'hltp prepare --format ngsim --input DIR'."
         ),
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="folder to write into")
+    add_out_argument(p, folder=True, metavar="DIR", help="folder to write into")
     p.add_argument("--minutes", type=float, help=f"simulated minutes to record (default {d.minutes:g})")
     p.add_argument("--lanes", type=int, help=f"mainline lanes, besides the on-ramp (default {d.lanes})")
     p.add_argument("--seed", type=int, help=f"random seed (default {d.seed})")
@@ -38,7 +39,7 @@ def register(subparsers) -> None:
                         "(repeatable; over --config, under the flags above)")
     add_progress_argument(p, help="show a progress bar")
     add_threads_argument(p)
-    p.set_defaults(func=run, out_is_folder=True)
+    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

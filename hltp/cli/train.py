@@ -6,7 +6,8 @@ import argparse
 import os
 
 from hltp.cli.args import (MODEL_KINDS, add_config_argument, add_data_argument, add_device_argument,
-                           add_precision_argument, add_progress_argument, add_set_argument, add_threads_argument)
+                           add_out_argument, add_precision_argument, add_progress_argument, add_set_argument,
+                           add_threads_argument)
 
 # The training stack (torch) is imported inside run(), not here, so that `hltp --help` does
 # not import torch.
@@ -25,7 +26,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("kind", choices=MODEL_KINDS, help="what to train")
     add_data_argument(p)
-    p.add_argument("--out", required=True, metavar="RUN", help="run folder to create (or resume)")
+    add_out_argument(p, folder=True, metavar="RUN", help="run folder to create (or resume)")
     p.add_argument("--teacher", metavar="RUN",
                    help="trained teacher run (a student needs one, unless --no-teacher)")
     p.add_argument("--no-teacher", action="store_true",
@@ -42,7 +43,7 @@ def register(subparsers) -> None:
     add_progress_argument(p, default=None, help="progress bars (default: train.progress, on); in a file or log one line "
                         "every 10 s; TQDM_DISABLE=1 also turns them off")
     add_threads_argument(p)
-    p.set_defaults(func=run, out_is_folder=True)
+    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
