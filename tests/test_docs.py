@@ -68,22 +68,42 @@ def test_the_pages_with_examples_are_the_expected_ones() -> None:
     assert set(STATED) <= with_blocks, sorted(set(STATED) - with_blocks)
 
 
+def _prose(page: Path) -> str:
+    return re.sub(r"^```.*?^```", "", page.read_text(), flags=re.S | re.M)  # code blocks left out
+
+
 def _relative_links(page: Path) -> list[str]:
-    text = re.sub(r"^```.*?^```", "", page.read_text(), flags=re.S | re.M)  # not inside code blocks
-    return [t for t in LINK.findall(text) if not re.match(r"[a-z][a-z0-9+.-]*:|#", t)]
+    return [t for t in LINK.findall(_prose(page)) if not re.match(r"[a-z][a-z0-9+.-]*:", t)]
+
+
+def _anchors(page: Path) -> set[str]:
+    """The heading anchors of a page, slugged as GitHub and mkdocs slug them."""
+    headings = re.findall(r"^#+ (.*)$", _prose(page), flags=re.M)
+    return {re.sub(r"[^\w\- ]", "", h.replace("`", "")).strip().lower().replace(" ", "-") for h in headings}
+
+
+def _broken(page: Path) -> list[str]:
+    broken = []
+    for target in _relative_links(page):
+        path, _, anchor = target.partition("#")
+        where = page.parent / path if path else page
+        if not where.exists() or (anchor and where.suffix == ".md" and anchor not in _anchors(where)):
+            broken.append(target)
+    return broken
 
 
 @pytest.mark.parametrize("page", [ROOT / "README.md", *PAGES], ids=lambda p: p.name)
 def test_every_relative_link_points_at_a_file(page: Path) -> None:
-    missing = [t for t in _relative_links(page) if not (page.parent / t.split("#")[0]).exists()]
-    assert not missing, f"{page.relative_to(ROOT)}: links to nothing: {missing}"
+    assert not _broken(page), f"{page.relative_to(ROOT)}: links to nothing: {_broken(page)}"
 
 
 def test_the_link_check_sees_a_broken_link(tmp_path: Path) -> None:
     page = tmp_path / "p.md"
-    page.write_text("[a](a.md) [b](https://x.org/b.md) [c](#c) [d](d.md#e)\n```bash\n[e](e.md)\n```\n")
-    (tmp_path / "a.md").write_text("")
-    assert _relative_links(page) == ["a.md", "d.md#e"]
+    page.write_text("# The `p` page's title\n[a](a.md) [b](https://x.org/b.md) [c](#the-p-pages-title) "
+                    "[d](d.md#e) [f](a.md#nowhere) [g](#nowhere)\n```bash\n[e](e.md)\n```\n")
+    (tmp_path / "a.md").write_text("# A\n")
+    assert _relative_links(page) == ["a.md", "#the-p-pages-title", "d.md#e", "a.md#nowhere", "#nowhere"]
+    assert _broken(page) == ["d.md#e", "a.md#nowhere", "#nowhere"]
 
 
 def headline_rows() -> list[str]:
