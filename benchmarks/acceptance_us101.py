@@ -1,4 +1,4 @@
-"""Issue 5's acceptance table on the real US-101 excerpt (split by vehicle), on CPU.
+"""The acceptance table on the real US-101 excerpt (split by vehicle), on CPU.
 
 Prepares ``../shared/data/ngsim-us101-excerpt`` with a 70/10/20 split by vehicle
 (lanes inferred from the lateral position, 12 ft lanes, since the excerpt has no
@@ -22,9 +22,7 @@ wall time per epoch) and writes it as ``OUT/acceptance.md`` and ``.json``.
     python benchmarks/acceptance_us101.py --out runs/acceptance   # the defaults (an fp32 teacher)
     python benchmarks/acceptance_us101.py --out runs/acceptance-bf16 --teacher-precision bf16 --threads 2
 
-The second took 27 min on this project's 2-core machine (with AMX for bf16).
-
-The defaults are the budget of the README's table: 3 epochs over all training
+The defaults: 3 epochs over all training
 samples, batch 64 at lr 2e-3 (more steps than the paper's batch 256 at 1e-3 in
 the same CPU time).
 
@@ -87,7 +85,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=0,
                    help="torch threads of every training (0: as this process has them, torch's default)")
     p.add_argument("--teacher-precision", choices=PRECISIONS, default="fp32",
-                   help="the teacher's training precision (bf16: 1.5x faster on a CPU with AMX)")
+                   help="the teacher's training precision (bf16: faster on a CPU with AMX)")
     args = p.parse_args()
 
     out = Path(args.out)

@@ -1,4 +1,4 @@
-"""Issue 11's busy-neighbour target: how much training slows beside another busy 2-thread job.
+"""The busy-neighbour target: how much training slows beside another busy 2-thread job.
 
 Times training steps (objective forward, backward, Adam step) of a model of the registry
 (default: the student, batch 64, synthetic batches) in a fresh process:

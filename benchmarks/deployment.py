@@ -1,6 +1,6 @@
 """Deployment benchmark: latency, throughput and energy of teacher, student and CS-LSTM in one run.
 
-Checks the deployment targets of the project (issue 6):
+Checks the project's deployment targets:
 
 1. student batch-1 latency <= 1 ms in onnxruntime;
 2. student batch-256 throughput >= 20,000 samples/s (onnxruntime);

@@ -1,6 +1,6 @@
-"""Issue 10's side-by-side table: the student's decoder and readout variants on the real US-101 excerpt.
+"""A side-by-side table: the student's decoder and readout variants on the real US-101 excerpt.
 
-Every variant is a KDM student distilled from the same teacher with the README's
+Every variant is a KDM student distilled from the same teacher with one
 CPU recipe (3 epochs over all training samples, batch 64, lr 2e-3, 2000
 validation samples), once per seed. For each finished run the script scores
 all test samples (RMSE at 1-5 s on the most likely predicted maneuver), counts
@@ -8,7 +8,7 @@ operations and energy on 256 test samples (``hltp energy``'s report: 45 nm
 fp32 / int8 and Loihi, compute only and with memory traffic) and times
 onnxruntime at batch 1 (p50, p99) and batch 256 (``hltp bench``'s code), then
 prints the table with the mean over seeds and the seed spread, checks the
-issue's targets and writes ``OUT/efficiency/efficiency.md`` and ``.json``.
+efficiency targets and writes ``OUT/efficiency/efficiency.md`` and ``.json``.
 
     # the data and teacher of benchmarks/acceptance_us101.py:
     python benchmarks/acceptance_us101.py --out runs/us101 --only teacher
@@ -153,7 +153,7 @@ def table(rows: list[dict], teacher: dict | None) -> str:
 
 
 def targets(rows: dict[str, dict], teacher: dict | None) -> list[str]:
-    """The issue's targets, each 'met' or 'NOT met' with its measured figures."""
+    """The efficiency targets, each 'met' or 'NOT met' with its measured figures."""
     base = rows[BASELINE]
     lines = []
 

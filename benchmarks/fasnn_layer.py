@@ -1,7 +1,7 @@
 """Forward+backward time per batch: ``fasnn.FASNN`` against a plain ``snntorch.Leaky``.
 
 Both layers are ``Linear(64, 64)`` followed by a spiking neuron of 64 units, run
-over T = 16 steps for a batch of 256 (the sizes of issue 2), and trained through
+over T = 16 steps for a batch of 256, and trained through
 ``loss = sum(spikes) + sum(last voltage)`` (plus the spectrum for FASNN's
 features). The two are timed interleaved in the same process, so both see the
 same machine load; the script prints the median wall-clock and process-CPU time of ``--repeats``

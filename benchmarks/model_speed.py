@@ -157,7 +157,7 @@ def ratio(a: tuple[float, float], b: tuple[float, float]) -> str:
 
 
 def summary(results: dict, args, precision: str) -> None:
-    """The issue-11 figures: ratios within this run and the fraction of the compute bound."""
+    """The speed figures: ratios within this run and the fraction of the compute bound."""
     print(f"\n{precision}:")
     gemm = gemm_gflops(args.warmup, args.repeats, precision)
     print(f"{precision} GEMM (2048x512 @ 512x512): {gemm[0]:.1f} GFLOP/s wall, {gemm[1]:.1f} GFLOP/s CPU "

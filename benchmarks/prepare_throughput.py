@@ -1,4 +1,4 @@
-"""Prepare throughput in raw rows per second on simulated NGSIM-sized input (issue 3).
+"""Prepare throughput in raw rows per second on simulated NGSIM-sized input.
 
 Full NGSIM is ~11.8 M rows in six 15-minute files (~2 M rows each). This script
 simulates one highway recording with ``hltp simulate`` (NGSIM raw text), then
@@ -12,7 +12,7 @@ time and that process's peak resident memory (``os.wait4``).
 
     python benchmarks/prepare_throughput.py --files 1,2,3,6
 
-Target (issue 3): 12 M rows in <= 5 minutes on 2 cores, peak memory <= 8 GB.
+Target: 12 M rows in <= 5 minutes on 2 cores, peak memory <= 8 GB.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Speed and yield of ``hltp simulate`` (issue 3: ten minutes -> >= 100 K samples, well under a minute).
+"""Speed and yield of ``hltp simulate`` (target: ten minutes -> >= 100 K samples, well under a minute).
 
 For each length it times the simulation (10 Hz steps, vectorised over vehicles)
 and the NGSIM text writer separately, in CPU seconds of this process and wall

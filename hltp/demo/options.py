@@ -20,7 +20,7 @@ class DemoConfig:
     max_train_samples: int = 8000
     max_val_samples: int = 500
     max_eval_samples: int = 2000
-    # CS-LSTM (small, anchored: hltp.demo.pipeline.DEMO_MODEL_OVERRIDES) trains about 5 times faster per
+    # CS-LSTM (small, anchored: hltp.demo.pipeline.DEMO_MODEL_OVERRIDES) trains several times faster per
     # sample, so it sees cslstm_sample_factor times max_train_samples per epoch; its anchor makes
     # most of the MSE pre-training unnecessary (1 epoch of 6).
     cslstm_epochs: int = 6

@@ -22,7 +22,7 @@ of the models (:data:`DEMO_MODEL_OVERRIDES`) on a seeded subset of the training
 samples (``max_train_samples``) for a few epochs, and scores a seeded subset of
 the test split (``max_eval_samples``; the reports give both counts). Its figures show the pipeline
 working, not the paper's accuracy; ``hltp experiment all --budget cpu`` trains the
-full-size models (the README's US-101 tables).
+full-size models (docs/experiments.md).
 """
 
 from __future__ import annotations
@@ -51,9 +51,9 @@ DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
                 "itransformer.heads": 2, "itransformer.ff": 32, "itransformer.layers": 1,
                 "decoder.hidden": 32},
     "student": {"hidden": 32, "encoding": 16, "decoder.hidden": 32},
-    # 50 K instead of the published 195 K parameters, and the teacher's and student's constant-velocity
-    # anchor (not in CS-LSTM's paper): at the published size and without it, the demo's budget
-    # left CS-LSTM behind constant velocity (9.3 vs 7.9 m on the demo's test samples).
+    # Smaller than the published CS-LSTM, and with the teacher's and student's constant-velocity
+    # anchor (not in CS-LSTM's paper), so that the demo compares like with like: at the published
+    # size and without it, the demo's budget left CS-LSTM behind constant velocity.
     "cslstm": {"input_embedding_size": 16, "encoder_size": 32, "decoder_size": 64, "dyn_embedding_size": 16,
                "soc_conv_depth": 32, "conv_3x1_depth": 8, "velocity_anchor": True},
 }

@@ -2,9 +2,8 @@
 
 - ``tiny``: seconds per experiment (the CI test): toy model sizes, a few dozen samples,
   one epoch, two seeds so the seed-spread code path runs.
-- ``cpu``: ``hltp experiment all`` within an hour on 2 CPU cores: the paper's model
-  sizes on a seeded subset of 16,000 training samples for 2 epochs, two seeds (26 runs;
-  about 40 min by the README's measured training throughputs: an estimate).
+- ``cpu``: ``hltp experiment all`` on a CPU of a few cores: the paper's model
+  sizes on a seeded subset of 16,000 training samples for 2 epochs, two seeds.
 - ``paper``: the paper's recipe (:class:`hltp.training.run_config.TrainConfig` defaults: Adam,
   cosine 1e-3 -> 1e-5, batch 256, all samples), three seeds, every test sample.
 

@@ -1,6 +1,6 @@
 """The training runs the experiments share, by name (``OUT/runs/NAME/seedS``).
 
-Which switch makes which of the paper's variants (see the README's experiment table):
+Which switch makes which of the paper's variants (docs/experiments.md, "By hand"):
 ablations A, B, C and E remove a component of the teacher, D (no FA-SNN: a GRU) and F
 (no KDM: the student trained alone, HLTP++(SM)) are students, as is F′ (not in the paper:
 distilled with fixed equal weights, KDM's learned weighting alone removed); the FA-SNN variants

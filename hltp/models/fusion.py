@@ -20,8 +20,8 @@ parameters and names), run by :func:`encoder_layer` rather than their own
 forward: the same math without the (V, B, d) transposes of batch-first
 multi-head attention, through ``scaled_dot_product_attention``. Dropout on the
 attention weights is ``attention_dropout``, 0 by default (the residual and
-feed-forward dropouts are ``dropout``): its (B, H, V, V) random mask, 9.4 M
-draws a layer at batch 64, was a third of a teacher training step on CPU.
+feed-forward dropouts are ``dropout``): its random mask, one draw per (B, H, V, V)
+attention weight, is a large share of a teacher training step on a CPU.
 
 >>> import torch
 >>> fuse = FusionModule(FusionConfig(d_model=8, heads=2, ff=16, layers=1)).eval()
@@ -74,9 +74,8 @@ def self_attention(attn: nn.MultiheadAttention, x: Tensor, dropout: float) -> Te
     qkv = F.linear(x, attn.in_proj_weight, attn.in_proj_bias)  # (B, V, 3 d)
     q, k, val = qkv.view(b, v, 3, heads, d // heads).permute(2, 0, 3, 1, 4).unbind(0)  # 3 x (B, H, V, d_h)
     if q.device.type == "cpu" and q.dtype == torch.bfloat16:
-        # On a CPU, bf16 attention's backward is about 2.7x slower than fp32's at this shape
-        # (measured at batch 64, 4 heads, 192 tokens of 16 features); the products around it
-        # stay bf16.
+        # On a CPU, bf16 attention's backward is slower than fp32's at these small head sizes
+        # (benchmarks/model_speed.py --precision fp32 bf16); the products around it stay bf16.
         with torch.autocast("cpu", enabled=False):
             out = F.scaled_dot_product_attention(q.float(), k.float(), val.float(),
                                                  dropout_p=dropout).to(q.dtype)  # (B, H, V, d_h)

@@ -21,9 +21,9 @@ The spiking layer is :class:`fasnn.FASNN`. ``readout`` says what leaves it:
 
 ``decoder.kind`` picks the trajectory decoder (``lstm``, ``oneshot``,
 ``spiking``; :mod:`hltp.models.decoder`). The default is ``oneshot`` (not the paper's
-LSTM, ``decoder.kind=lstm``): measured side by side on US-101 (the README's efficiency
-table, 2 seeds) it is as accurate at 5 s and costs about 1/20 of the LSTM student's
-energy. Switches: ``visual_pooling`` (ablation A),
+LSTM, ``decoder.kind=lstm``): the ``efficiency`` experiment (docs/experiments.md)
+scores every decoder side by side, and the one-shot one matched the LSTM's accuracy at a
+small fraction of its energy. Switches: ``visual_pooling`` (ablation A),
 ``neuron="recurrent"`` (ablation D: a GRU of similar size in place of the
 spiking layer), ``adaptive_threshold`` / ``fourier`` (SNN, A-SNN, F-SNN,
 FA-SNN), ``multimodal`` (ablation E), ``n_lat`` / ``n_lon`` (3 x 2 or 3 x 3);

@@ -5,11 +5,10 @@ first, rising to at most 32 MiB as it adapts) with a fresh ``mmap`` and returns
 it to the system on ``free``; the next batch's tensor of the same size is new memory again,
 and the kernel clears and maps each of its pages on first touch. The teacher's
 activations are such tensors ((B, 192, 150) floats in the iTransformer, 29 MB at
-batch 256), so on a CPU its evaluation ran about 1.5x slower at batch 1024 than
-at 64. :func:`keep_freed_memory` raises the mmap and trim thresholds (1 and 2
-GiB) so freed memory stays in the heap and is reused; measured at 2 threads, the
-teacher then evaluated as fast at batch 1024 as at 64 (about 1,000 samples/s
-against 640-700 before) and trained about 10 % faster.
+batch 256), so without reuse a large evaluation batch is slower per sample than a
+small one. :func:`keep_freed_memory` raises the mmap and trim thresholds (1 and 2
+GiB) so freed memory stays in the heap and is reused (what it gains is measured by
+``benchmarks/model_speed.py`` with ``HLTP_KEEP_FREED_MEMORY=0|1``; docs/performance.md).
 
 The cost: the process keeps its peak heap until it exits. Every compute command
 (those with ``--threads``) calls it at start; ``HLTP_KEEP_FREED_MEMORY=0`` turns it

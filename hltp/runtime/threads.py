@@ -1,8 +1,8 @@
 """``--threads N`` for every compute command: one budget of cores, never oversubscribed.
 
 torch's default takes every core of the machine for each process, so two jobs
-on two cores run four busy threads that spin against each other (a small
-teacher fell from ~1,000 to 12 samples/s). Every compute command therefore
+on two cores run four busy threads that spin against each other, and each job
+runs many times slower than with one thread. Every compute command therefore
 takes ``--threads N`` (:func:`hltp.cli.args.add_threads_argument`); its default,
 :func:`default_threads`, is the cores this process may run on
 (``os.sched_getaffinity``) that other jobs leave idle right now (their idle
@@ -56,8 +56,7 @@ def default_threads(workers: int = 0, ranks: int | None = None, load: float | No
     Available means in this process's CPU affinity and not already busy: other
     jobs hold ``load`` cores (default :func:`busy_cores`), so only the rest
     (rounded) is shared out. Threads beyond the idle cores only spin against the
-    other jobs: on 2 cores beside other work, training with 2 threads ran 8 times
-    slower than with 1.
+    other jobs and slow every one of them down.
 
     >>> default_threads(ranks=1, load=0.0) == available_cores()
     True
@@ -93,8 +92,8 @@ def busy_cores(window_s: float = BUSY_WINDOW_S) -> float:
 
     Their busy share over ``window_s`` seconds in ``/proc/stat``, times the
     cores; where that file is missing, the 1-minute load average. Not the load
-    average everywhere: it counts tasks waiting on the disk and lags a minute,
-    and on an idle VM it stayed near 0.9, so the default took 1 of 2 idle cores.
+    average everywhere: it counts tasks waiting on the disk and lags a minute, so
+    it can report a core busy that is idle now.
     """
     cores = available_cores()
     try:
