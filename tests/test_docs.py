@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -128,3 +130,11 @@ def test_the_readme_stays_short_and_keeps_its_commands() -> None:
     for marker in ("<!-- main-command -->", "<!-- test-command -->"):
         at = lines.index(marker)
         assert lines[at + 1] == "```bash" and lines[at + 2].startswith("python3 -m venv .venv && ")
+
+
+def test_the_site_builds_without_warnings(tmp_path: Path) -> None:
+    pytest.importorskip("mkdocs")
+    out = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
+                          "-d", str(tmp_path / "site")], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0 and "WARNING" not in out.stderr, out.stderr[-2000:]
+    assert (tmp_path / "site" / "concepts" / "index.html").is_file()
