@@ -40,7 +40,7 @@ def write_run(root: Path, kind: str, seed: int = 0) -> Path:
     return run
 
 
-# Teacher and CS-LSTM exports take ~10 s each of CPU time.
+# Teacher and CS-LSTM exports are the slow ones (marked so).
 @pytest.fixture(scope="module", params=["student", pytest.param("teacher", marks=pytest.mark.slow),
                                         pytest.param("cslstm", marks=pytest.mark.slow)])
 def exported(request, tmp_path_factory):

@@ -35,7 +35,8 @@ def tiny_teacher(anchor: bool) -> Teacher:
     return Teacher(cfg).eval()
 
 
-# Exports take ~7 s each; test_export_onnx.py also exports a default-config student's step.
+# Each export is slow, so the plain student's is marked so; test_export_onnx.py also exports a
+# default-config student's step.
 @pytest.fixture(scope="module", params=[pytest.param(False, marks=pytest.mark.slow), True],
                 ids=["plain", "anchored"])
 def streamed(request, tmp_path_factory):

@@ -32,7 +32,7 @@ def register(subparsers) -> None:
     add_data_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
     p.add_argument("--budget", default="cpu", choices=list(BUDGETS),
-                   help="tiny: seconds (a smoke test); cpu: about an hour for all on 2 cores; "
+                   help="tiny: seconds (a smoke test); cpu: the paper's model sizes on a subset, for a CPU; "
                         "paper: the paper's recipe (default: cpu)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="train seeds 0..N-1 (default: the budget's, 2 for tiny and cpu, 3 for paper)")
