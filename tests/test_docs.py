@@ -124,12 +124,40 @@ def test_the_readme_headline_is_the_generated_table() -> None:
     assert lines[1] == "|" + "---|" * len(HEADLINE_COLUMNS)
 
 
+# .ci/run runs the line after the test marker; both commands are contracts, byte for byte.
+COMMANDS = {
+    "<!-- main-command -->": "python3 -m venv .venv && . .venv/bin/activate && pip install -c constraints.txt "
+                             "-e ./fasnn -e . && hltp demo",
+    "<!-- test-command -->": "python3 -m venv .venv && . .venv/bin/activate && pip install -c constraints.txt "
+                             "-e ./fasnn -e \".[test]\" && pytest -n 2",
+}
+
+
 def test_the_readme_stays_short_and_keeps_its_commands() -> None:
     lines = (ROOT / "README.md").read_text().splitlines()
     assert len(lines) <= 150
-    for marker in ("<!-- main-command -->", "<!-- test-command -->"):
+    for marker, command in COMMANDS.items():
         at = lines.index(marker)
-        assert lines[at + 1] == "```bash" and lines[at + 2].startswith("python3 -m venv .venv && ")
+        assert lines[at + 1 : at + 4] == ["```bash", command, "```"]
+
+
+RESULT_SETS = sorted(p for p in (ROOT / "results").iterdir() if p.is_dir())
+
+
+@pytest.mark.parametrize("folder", RESULT_SETS, ids=lambda p: p.name)
+def test_generated_results_are_stamped_and_whole(folder: Path) -> None:
+    from hltp.runtime.machine import STAMP_KEYS, format_stamp
+
+    names = sorted(p.stem for p in folder.glob("*.json") if p.stem != "experiment")
+    assert names == sorted(p.stem for p in folder.glob("*.md")) == sorted(p.stem for p in folder.glob("*.csv"))
+    budget = folder.name.rsplit("-", 1)[1]
+    for name in names:
+        record = json.loads((folder / f"{name}.json").read_text())
+        assert record["experiment"] == name and record["budget"]["name"] == budget
+        assert sorted(record["machine"]) == sorted(STAMP_KEYS)
+        assert f"Machine: {format_stamp(record['machine'])}." in (folder / f"{name}.md").read_text()
+        rows = (folder / f"{name}.csv").read_text().strip().splitlines()
+        assert len(rows) == len(record["rows"]) + 1  # the header, then one line per row
 
 
 def test_the_site_builds_without_warnings(tmp_path: Path) -> None:
