@@ -38,7 +38,7 @@ def register(subparsers) -> None:
                         "(repeatable; over --config, under the flags above)")
     add_progress_argument(p, help="show a progress bar")
     add_threads_argument(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def run(args: argparse.Namespace) -> int:
