@@ -15,3 +15,5 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
+      # GitHub's heading anchors (no collapsed hyphens), so one link works on GitHub and on the site.
+      slugify: !!python/object/apply:pymdownx.slugs.slugify {kwds: {case: lower}}

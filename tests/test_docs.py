@@ -162,6 +162,7 @@ def test_generated_results_are_stamped_and_whole(folder: Path) -> None:
 
 def test_the_site_builds_without_warnings(tmp_path: Path) -> None:
     pytest.importorskip("mkdocs")
+    pytest.importorskip("pymdownx")  # the GitHub slugs of mkdocs.yml
     out = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
                           "-d", str(tmp_path / "site")], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0 and "WARNING" not in out.stderr, out.stderr[-2000:]
