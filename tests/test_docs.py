@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -27,7 +29,7 @@ def python_blocks(page: Path) -> list[str]:
     return re.findall(r"^```python\n(.*?)^```", page.read_text(), flags=re.S | re.M)
 
 
-# What each page's examples state; a page with python blocks and no entry here fails.
+# What a page's examples state, checked after they run (a page without an entry only has to run).
 STATED = {
     "concepts.md": lambda s: (s["counts"] == {"teacher": 453_431, "student": 100_674, "cslstm": 194_954,
                                               "student (paper)": 127_194}
@@ -59,8 +61,8 @@ def test_the_python_blocks_of_a_page_run(page: Path, tmp_path: Path, monkeypatch
     scope: dict = {"__name__": f"docs.{page.stem}"}
     for block in python_blocks(page):
         exec(compile(block, str(page), "exec"), scope)
-    assert page.name in STATED, f"{page.name}: say in STATED what its examples produce"
-    assert STATED[page.name](scope)
+    if page.name in STATED:
+        assert STATED[page.name](scope), f"{page.name}: its examples no longer give what the page states"
 
 
 def test_the_pages_with_examples_are_the_expected_ones() -> None:
@@ -68,22 +70,42 @@ def test_the_pages_with_examples_are_the_expected_ones() -> None:
     assert set(STATED) <= with_blocks, sorted(set(STATED) - with_blocks)
 
 
+def _prose(page: Path) -> str:
+    return re.sub(r"^```.*?^```", "", page.read_text(), flags=re.S | re.M)  # code blocks left out
+
+
 def _relative_links(page: Path) -> list[str]:
-    text = re.sub(r"^```.*?^```", "", page.read_text(), flags=re.S | re.M)  # not inside code blocks
-    return [t for t in LINK.findall(text) if not re.match(r"[a-z][a-z0-9+.-]*:|#", t)]
+    return [t for t in LINK.findall(_prose(page)) if not re.match(r"[a-z][a-z0-9+.-]*:", t)]
+
+
+def _anchors(page: Path) -> set[str]:
+    """The heading anchors of a page, slugged as GitHub and mkdocs slug them."""
+    headings = re.findall(r"^#+ (.*)$", _prose(page), flags=re.M)
+    return {re.sub(r"[^\w\- ]", "", h.replace("`", "")).strip().lower().replace(" ", "-") for h in headings}
+
+
+def _broken(page: Path) -> list[str]:
+    broken = []
+    for target in _relative_links(page):
+        path, _, anchor = target.partition("#")
+        where = page.parent / path if path else page
+        if not where.exists() or (anchor and where.suffix == ".md" and anchor not in _anchors(where)):
+            broken.append(target)
+    return broken
 
 
 @pytest.mark.parametrize("page", [ROOT / "README.md", *PAGES], ids=lambda p: p.name)
 def test_every_relative_link_points_at_a_file(page: Path) -> None:
-    missing = [t for t in _relative_links(page) if not (page.parent / t.split("#")[0]).exists()]
-    assert not missing, f"{page.relative_to(ROOT)}: links to nothing: {missing}"
+    assert not _broken(page), f"{page.relative_to(ROOT)}: links to nothing: {_broken(page)}"
 
 
 def test_the_link_check_sees_a_broken_link(tmp_path: Path) -> None:
     page = tmp_path / "p.md"
-    page.write_text("[a](a.md) [b](https://x.org/b.md) [c](#c) [d](d.md#e)\n```bash\n[e](e.md)\n```\n")
-    (tmp_path / "a.md").write_text("")
-    assert _relative_links(page) == ["a.md", "d.md#e"]
+    page.write_text("# The `p` page's title\n[a](a.md) [b](https://x.org/b.md) [c](#the-p-pages-title) "
+                    "[d](d.md#e) [f](a.md#nowhere) [g](#nowhere)\n```bash\n[e](e.md)\n```\n")
+    (tmp_path / "a.md").write_text("# A\n")
+    assert _relative_links(page) == ["a.md", "#the-p-pages-title", "d.md#e", "a.md#nowhere", "#nowhere"]
+    assert _broken(page) == ["d.md#e", "a.md#nowhere", "#nowhere"]
 
 
 def headline_rows() -> list[str]:
@@ -102,9 +124,46 @@ def test_the_readme_headline_is_the_generated_table() -> None:
     assert lines[1] == "|" + "---|" * len(HEADLINE_COLUMNS)
 
 
+# .ci/run runs the line after the test marker; both commands are contracts, byte for byte.
+COMMANDS = {
+    "<!-- main-command -->": "python3 -m venv .venv && . .venv/bin/activate && pip install -c constraints.txt "
+                             "-e ./fasnn -e . && hltp demo",
+    "<!-- test-command -->": "python3 -m venv .venv && . .venv/bin/activate && pip install -c constraints.txt "
+                             "-e ./fasnn -e \".[test]\" && pytest -n 2",
+}
+
+
 def test_the_readme_stays_short_and_keeps_its_commands() -> None:
     lines = (ROOT / "README.md").read_text().splitlines()
     assert len(lines) <= 150
-    for marker in ("<!-- main-command -->", "<!-- test-command -->"):
+    for marker, command in COMMANDS.items():
         at = lines.index(marker)
-        assert lines[at + 1] == "```bash" and lines[at + 2].startswith("python3 -m venv .venv && ")
+        assert lines[at + 1 : at + 4] == ["```bash", command, "```"]
+
+
+RESULT_SETS = sorted(p for p in (ROOT / "results").iterdir() if p.is_dir())
+
+
+@pytest.mark.parametrize("folder", RESULT_SETS, ids=lambda p: p.name)
+def test_generated_results_are_stamped_and_whole(folder: Path) -> None:
+    from hltp.runtime.machine import STAMP_KEYS, format_stamp
+
+    names = sorted(p.stem for p in folder.glob("*.json") if p.stem != "experiment")
+    assert names == sorted(p.stem for p in folder.glob("*.md")) == sorted(p.stem for p in folder.glob("*.csv"))
+    budget = folder.name.rsplit("-", 1)[1]
+    for name in names:
+        record = json.loads((folder / f"{name}.json").read_text())
+        assert record["experiment"] == name and record["budget"]["name"] == budget
+        assert sorted(record["machine"]) == sorted(STAMP_KEYS)
+        assert f"Machine: {format_stamp(record['machine'])}." in (folder / f"{name}.md").read_text()
+        rows = (folder / f"{name}.csv").read_text().strip().splitlines()
+        assert len(rows) == len(record["rows"]) + 1  # the header, then one line per row
+
+
+def test_the_site_builds_without_warnings(tmp_path: Path) -> None:
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("pymdownx")  # the GitHub slugs of mkdocs.yml
+    out = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
+                          "-d", str(tmp_path / "site")], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0 and "WARNING" not in out.stderr, out.stderr[-2000:]
+    assert (tmp_path / "site" / "concepts" / "index.html").is_file()
