@@ -193,6 +193,9 @@ def test_a_killed_run_resumes_and_all_reuses_every_run(tiny, capsys, monkeypatch
     assert logs[-1].startswith("killed_probe seed 0: resuming")
     assert runner.commands[-1]["status"] == "resumed"
 
+    # The first `all` trains what no earlier test of this worker trained (under xdist the
+    # module's tests may be split between workers); the second must reuse every run.
+    assert main(["experiment", "all", "--data", str(data), "--out", str(out), *TINY]) == 0
     capsys.readouterr()
     assert main(["experiment", "all", "--data", str(data), "--out", str(out), *TINY]) == 0
     printed = capsys.readouterr().out
