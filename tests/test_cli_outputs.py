@@ -66,5 +66,6 @@ def test_a_folder_output_that_is_a_file_is_one_line(command, tmp_path, capsys):
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     assert cli.main([command, *_argv(parser, "--out", str(blocker))]) == 2
-    assert capsys.readouterr().err == f"hltp: error: {blocker}: --out cannot be created: it is a file, not a folder\n"
+    expected = f"hltp: error: {blocker}: --out cannot be created: it is a file, not a folder\n"
+    assert capsys.readouterr().err == expected
     assert blocker.read_text() == ""

@@ -78,7 +78,8 @@ def test_the_fuzzed_keys_cover_every_table_and_the_issue_rows():
             "model.decoder.hidden", "model.neuron_config.threshold", "model.itransformer.dropout"} <= keys
     assert {"samples.hist_steps", "maneuvers.brake_ratio", "pooling.ramp_deg", "splits.percent",
             "read.max_speed_mps"} <= set(numeric_keys(PrepareConfig()))
-    assert {"minutes", "lanes", "lane_change_s", "drivers.truck_fraction"} <= set(numeric_keys(SimulationConfig()))
+    assert {"minutes", "lanes", "lane_change_s",
+            "drivers.truck_fraction"} <= set(numeric_keys(SimulationConfig()))
 
 
 def test_every_train_setting_resolves_or_is_one_line(capsys):
@@ -94,11 +95,13 @@ def test_every_train_setting_resolves_or_is_one_line(capsys):
             assert code in (0, 2), (kind, key, value)
             if code == 2:
                 refused += 1
-                assert err.count("\n") == 1 and err.startswith("hltp: error: config ") and key.rsplit(".", 1)[0] in err, err
+                assert err.count("\n") == 1 and err.startswith("hltp: error: config "), err
+                assert key.rsplit(".", 1)[0] in err, err
             else:
                 assert err == "", err
             # NaN, a wrong type and a 31-digit integer are refused by every numeric key
-            assert code == 2 or fuzz not in ("nan", "abc") and not (fuzz == "huge" and item is int), (key, value)
+            always_refused = fuzz in ("nan", "abc") or (fuzz == "huge" and item is int)
+            assert code == 2 or not always_refused, (key, value)
     assert refused > 2 * len(TRAIN)
 
 
@@ -178,8 +181,10 @@ def test_edge_values_inside_the_ranges_train_cleanly(settings, tmp_path):
 
 
 @pytest.mark.parametrize("setting, message", [
-    ("model.temporal.heads=3", "config model.temporal: heads = 3 must divide hidden = 128 (multi-head attention)"),
-    ("model.itransformer.heads=3", "config model.itransformer: heads = 3 must divide d_model = 64 (multi-head attention)"),
+    ("model.temporal.heads=3",
+     "config model.temporal: heads = 3 must divide hidden = 128 (multi-head attention)"),
+    ("model.itransformer.heads=3",
+     "config model.itransformer: heads = 3 must divide d_model = 64 (multi-head attention)"),
     ("model.hist_steps=3", "config model.hist_steps = 3: must be >= 4"),
 ])
 def test_settings_that_disagree_are_one_line_from_config_show(setting, message, capsys):
@@ -189,5 +194,6 @@ def test_settings_that_disagree_are_one_line_from_config_show(setting, message, 
 
 def test_a_model_its_settings_cannot_build_is_one_line():
     _, model_cfg, _ = resolve_run(DEFAULT_REGISTRY, "teacher", None, ["model.decoder.basis=3"])
-    with pytest.raises(UserError, match="^config model: decoder basis is a oneshot setting; kind 'lstm' takes basis = 0$"):
+    with pytest.raises(UserError,
+                       match="^config model: decoder basis is a oneshot setting; kind 'lstm' takes basis = 0$"):
         build_model("teacher", model_cfg)
