@@ -1,4 +1,4 @@
-"""Issue 5's acceptance table on the real US-101 excerpt (split by vehicle), on CPU.
+"""The acceptance table on the real US-101 excerpt (split by vehicle), on CPU.
 
 Prepares ``../shared/data/ngsim-us101-excerpt`` with a 70/10/20 split by vehicle
 (lanes inferred from the lateral position, 12 ft lanes, since the excerpt has no
@@ -24,7 +24,7 @@ wall time per epoch) and writes it as ``OUT/acceptance.md`` and ``.json``.
 
 The second needs a CPU with native bf16 (AMX, AVX512-BF16; docs/performance.md) or is refused.
 
-The defaults are the budget of the README's table: 3 epochs over all training
+The defaults: 3 epochs over all training
 samples, batch 64 at lr 2e-3 (more steps than the paper's batch 256 at 1e-3 in
 the same CPU time).
 
