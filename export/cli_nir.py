@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from hltp.cli.args import add_out_argument, add_run_argument, add_threads_argument
+from hltp.cli.args import add_data_argument, add_out_argument, add_run_argument, add_threads_argument
 
 # The exporter (torch, nir) is imported inside run(), not here, so that `hltp-export --help`
 # does not import torch.
@@ -42,8 +42,8 @@ def register(subparsers) -> None:
                         "node's spikes ('spikes_lif0', ...)")
     p.add_argument("--samples", type=int, default=16, metavar="N",
                    help="test samples of --reference-io and of the check (default 16)")
-    p.add_argument("--data", default=None, metavar="DIR",
-                   help="prepared dataset for those samples (default: the run's own; synthetic if gone)")
+    add_data_argument(p, required=False,
+                      help="prepared dataset for those samples (default: the run's own; synthetic if gone)")
     p.add_argument("--check", action=argparse.BooleanOptionalAction, default=True,
                    help="read the file back and compare spikes: with fasnn's importer, or for the "
                         "deployable student in norse and snntorch (default: on)")
@@ -53,6 +53,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hltp.errors import UserError
+    from hltp.io import check_output_path
     from hltp_export.nir import check_round_trip, export_nir
     from hltp_export.nir_decoder import export_decoder_nir, spiking_decoder
     from hltp_export.nir_student import deployable_graph
@@ -60,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.samples < 1:
         raise UserError(f"--samples must be >= 1, got {args.samples}")
+    if args.reference_io:
+        check_output_path(args.reference_io, "--reference-io")
     loaded = load_run(args.run)
     if deployable_graph(loaded.model) is not None:
         if args.decoder_out:
