@@ -79,6 +79,29 @@ def mixture_nll(
     return reduce(nll, mask, reduction)
 
 
+def summed_nll(
+    traj: Tensor, target: Tensor, mask: Tensor | None = None, reduction: Reduction = "mean"
+) -> Tensor:
+    """The paper's trajectory loss as written, ``L_traj = sum_t^T_f sum_c^C -log N_c(y_t)``.
+
+    ``traj`` (B, M, T_f, 5), ``target`` (B, T_f, 2), ``mask`` (B, T_f). Per sample,
+    every mode's NLL of the ground truth summed over the M modes and the valid
+    steps (unweighted by the mode probabilities, as the formula reads); the
+    ``reduction`` runs over the B samples (``"mean"``: the batch mean of those sums).
+
+    >>> import torch
+    >>> traj = torch.zeros(2, 3, 4, 5); traj[..., 2:4] = 20.0   # sigma ~ 20: softplus(20) + 1e-3
+    >>> mask = torch.tensor([[1, 1, 1, 1], [1, 1, 1, 0]])
+    >>> per = summed_nll(traj, torch.zeros(2, 4, 2), mask, reduction="none")
+    >>> [round(v / (3 * n), 3) for v, n in zip(per.tolist(), (4, 3))]   # 3 modes x n steps of log(2 pi sigma^2)
+    [7.829, 7.829]
+    """
+    nll = -bivariate_log_prob(traj, target[:, None])                  # (B, M, T_f)
+    step_mask = None if mask is None else mask[:, None, :]            # (B, 1, T_f)
+    per_sample = reduce(nll, step_mask, "none").sum(dim=(1, 2))       # (B,)
+    return reduce(per_sample, None, reduction)
+
+
 def select_mode(traj: Tensor, mode: Tensor) -> Tensor:
     """The trajectory of mode ``mode[b]`` for each sample: (B, M, T_f, 5), (B,) -> (B, T_f, 5)."""
     idx = torch.arange(traj.shape[0], device=traj.device)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hltp.config import to_dict, to_toml
+from hltp.training.presets import PRESETS, describe
 from hltp.training.run_config import SECTIONS, resolve_run
 
 # The model and objective registries (torch) are imported inside run(), not here, so that
@@ -16,7 +17,8 @@ def register(subparsers) -> None:
         "config",
         help="print the resolved training config of a model as TOML",
         description="Print the [train], [model] and [objective] tables that 'hltp train KIND' "
-                    "would use: the defaults, a --config file over them, then --set overrides. "
+                    "would use: the defaults, a --preset over them, a --config file, then --set "
+                    "overrides. "
                     "The output is a valid --config file; every run also writes its own as "
                     "RUN/config.toml.",
     )
@@ -25,6 +27,9 @@ def register(subparsers) -> None:
                           description="Print the resolved config of KIND as TOML.")
     # The kinds of hltp.models.registry.MODEL_KINDS (spelt out so --help needs no torch).
     show.add_argument("kind", choices=["teacher", "student", "cslstm"], help="which model")
+    show.add_argument("--preset", choices=list(PRESETS),
+                      help="a named configuration over the defaults ('paper': the paper's; each of its "
+                           "values is printed with its source, or the choice made where the paper is silent)")
     show.add_argument("--config", metavar="FILE.toml", help="TOML with [train], [model], [objective] tables")
     show.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                       help="override one value, e.g. model.hidden=32 (repeatable)")
@@ -34,7 +39,11 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from hltp.training.runs import DEFAULT_REGISTRY
 
-    configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides)
+    configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides, preset=args.preset)
     tables = {name: to_dict(cfg) for name, cfg in zip(SECTIONS, configs)}
-    print(f"# hltp train {args.kind}: defaults < --config < --set\n" + to_toml(tables), end="")
+    head = [f"# hltp train {args.kind}: defaults < --preset < --config < --set"]
+    if args.preset:
+        head += [f"# --preset {args.preset}: each value, then [paper] with the paper's words or "
+                 "[our choice] where the paper is silent:", *describe(args.preset, args.kind)]
+    print("\n".join(head) + "\n" + to_toml(tables), end="")
     return 0

@@ -7,6 +7,7 @@ import os
 
 from hltp.runtime.precision import PRECISIONS
 from hltp.runtime.threads import add_threads_argument
+from hltp.training.presets import PRESETS
 
 # The training stack (torch) is imported inside run(), not here, so that `hltp --help` does
 # not import torch.
@@ -17,8 +18,9 @@ def register(subparsers) -> None:
         "train",
         help="train a teacher, a student (with KDM) or the CS-LSTM baseline",
         description=(
-            "Train with the paper's recipe (Adam, CosineAnnealingWarmRestarts from 1e-3 to 1e-5, "
-            "batch 256). Writes RUN/config.json, RUN/metrics.csv and RUN/checkpoint.pt "
+            "Train with Adam, the rate cosine-annealed from 1e-3 to 1e-5 over the run (no restart "
+            "unless train.restart_epochs=N: back to 1e-3 every N epochs), batch 256; --preset paper "
+            "for the paper's configuration (docs/departures.md). Writes RUN/config.json, RUN/metrics.csv and RUN/checkpoint.pt "
             "(atomically, every epoch); --resume continues a killed run exactly. Under "
             "'torchrun --nproc-per-node N' it trains with DistributedDataParallel."
         ),
@@ -34,6 +36,10 @@ def register(subparsers) -> None:
                    help="TOML with [train], [model] and [objective] tables over the defaults")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. train.lr=3e-4 or model.hidden=32 (repeatable)")
+    p.add_argument("--preset", choices=list(PRESETS),
+                   help="a named configuration under --config and --set: 'paper' is the paper's "
+                        "(no velocity anchor, LSTM decoder, its loss form and schedule; "
+                        "'hltp config show KIND --preset paper' lists each value and its source)")
     p.add_argument("--epochs", type=int, help="number of epochs (default 10)")
     p.add_argument("--batch-size", type=int, help="global batch size (default 256)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
@@ -58,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
         progress=args.progress,
-        threads=args.threads, precision=args.precision,
+        threads=args.threads, precision=args.precision, preset=args.preset,
     ))
     if history and os.environ.get("RANK", "0") == "0":
         last = history[-1]

@@ -9,10 +9,13 @@ the epoch (CS-LSTM's MSE pre-training) use it.
 
 Supervised terms, with the ground truth of the batch:
 
-- ``traj``: bivariate-Gaussian NLL per future step (mean over valid steps).
-  With ``traj_nll = "gt_mode"`` (default, CS-LSTM practice) it scores the mode
-  of the sample's ground-truth maneuver; ``"mixture"`` scores the per-step
-  mixture under the predicted maneuver probabilities. Training only:
+- ``traj``: bivariate-Gaussian NLL of the future. With ``traj_nll = "gt_mode"``
+  (default, CS-LSTM practice) the mode of the sample's ground-truth maneuver,
+  mean over valid steps; ``"mixture"`` the per-step mixture under the predicted
+  maneuver probabilities, mean over valid steps; ``"paper"`` the paper's
+  ``sum_t sum_c`` as written (:func:`hltp.losses.summed_nll`: every mode's NLL summed
+  over modes and valid steps per sample, mean over the batch; its magnitude is
+  about ``M * T_f`` times the others', so KDM curves compare with the paper's figure). Training only:
   evaluation never looks at ground-truth maneuvers. A model that offers
   ``forward_maneuver(batch, lat, lon)`` (a Prediction whose traj is
   (B, 1, T_f, 5), that maneuver only) is asked for the ground-truth mode alone,
@@ -35,7 +38,7 @@ from hltp import losses
 from hltp.data.batch import TrajBatch
 from hltp.models.output import Prediction
 
-TrajNLL = Literal["gt_mode", "mixture"]
+TrajNLL = Literal["gt_mode", "mixture", "paper"]
 
 
 @dataclass
@@ -64,7 +67,9 @@ def gt_mode(pred: Prediction, batch: TrajBatch) -> Tensor:
 
 
 def traj_nll(pred: Prediction, batch: TrajBatch, kind: TrajNLL) -> Tensor:
-    """Mean per-step NLL of the ground-truth future."""
+    """NLL of the ground-truth future in the form ``kind`` (see the module docstring)."""
+    if kind == "paper":
+        return losses.summed_nll(pred.traj, batch.fut, batch.fut_mask)
     if kind == "mixture":
         return losses.mixture_nll(pred.traj, pred.mode_prob, batch.fut, batch.fut_mask)
     if kind == "gt_mode":

@@ -22,6 +22,7 @@ from typing import Any
 
 from hltp.config import Overrides, from_dict, parse_overrides, read_toml, renamed_keys, resolve, to_dict, to_toml
 from hltp.errors import UserError
+from hltp.training.presets import preset_overrides
 
 
 SECTIONS = ("train", "model", "objective")
@@ -53,9 +54,11 @@ def stored_path(stored: str | None, run_dir: str | Path) -> str | None:
 class TrainConfig:
     epochs: int = 10
     batch_size: int = 256          # global batch, split evenly over DDP ranks
-    lr: float = 1e-3               # Adam, annealed by CosineAnnealingWarmRestarts ...
+    lr: float = 1e-3               # Adam, cosine-annealed per step (CosineAnnealingWarmRestarts) ...
     lr_min: float = 1e-5           # ... down to this (the paper: 1e-3 -> 1e-5)
-    restart_epochs: int = 0        # restart period T_0 in epochs; 0 = one cosine over all epochs
+    # Warm-restart period T_0 in epochs: the rate returns to lr every N epochs. 0 (the default)
+    # is one cosine over the whole run, no restart; --preset paper restarts every epoch.
+    restart_epochs: int = 0
     weight_decay: float = 0.0
     grad_clip: float = 10.0        # max gradient norm (CS-LSTM's 10); 0 disables
     seed: int = 0
@@ -104,14 +107,19 @@ def resolve_section(section: str, default: Any, config_file: str | Path | None, 
 
 
 def resolve_run(registry, kind: str, config_file: str | Path | None, overrides: Overrides,
-                flags: dict[str, Any] | None = None) -> tuple[TrainConfig, Any, Any]:
+                flags: dict[str, Any] | None = None, preset: str | None = None) -> tuple[TrainConfig, Any, Any]:
     """``(train, model, objective)`` configs of a new run of ``kind``: each section's
     defaults (:class:`TrainConfig`, ``registry.default_config(kind)``,
-    ``registry.default_objective_config(kind)``) resolved by :func:`resolve_section`;
-    the CLI ``flags`` are ``[train]``'s."""
-    return (resolve_section("train", TrainConfig(), config_file, overrides, flags),
-            resolve_section("model", registry.default_config(kind), config_file, overrides),
-            resolve_section("objective", registry.default_objective_config(kind), config_file, overrides))
+    ``registry.default_objective_config(kind)``), with the items of ``preset``
+    (:mod:`hltp.training.presets`, ``--preset paper``) over them, resolved by
+    :func:`resolve_section`; the CLI ``flags`` are ``[train]``'s."""
+    pinned = preset_overrides(preset, kind)
+    defaults = {"train": TrainConfig(), "model": registry.default_config(kind),
+                "objective": registry.default_objective_config(kind)}
+    based = {name: resolve_section(name, d, None, pinned) for name, d in defaults.items()}
+    return (resolve_section("train", based["train"], config_file, overrides, flags),
+            resolve_section("model", based["model"], config_file, overrides),
+            resolve_section("objective", based["objective"], config_file, overrides))
 
 
 @dataclass

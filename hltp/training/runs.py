@@ -66,6 +66,7 @@ class TrainRequest:
     progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
     threads: int | None = None  # torch threads (hltp.runtime.threads.apply_threads); None: as they are
     precision: str | None = None  # fp32 or bf16 (hltp.runtime.precision)
+    preset: str | None = None  # --preset paper: hltp.training.presets, over the defaults (new runs only)
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -153,7 +154,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         flags = {"epochs": req.epochs, "batch_size": req.batch_size, "seed": req.seed, "device": req.device,
                  "progress": req.progress, "threads": req.threads, "precision": req.precision}
         train_cfg, model_cfg, objective_cfg = resolve_run(registry, req.kind, req.config_file,
-                                                          req.overrides, flags)
+                                                          req.overrides, flags, preset=req.preset)
         teacher_run, alone = req.teacher, req.alone
         if teacher_run:
             teacher_entry = {"run": run_relative(teacher_run, out)}
