@@ -9,6 +9,7 @@ from hltp.errors import UserError
 from hltp.experiments import EXPERIMENTS
 from hltp.experiments.budget import BUDGETS, get_budget
 from hltp.runtime.threads import add_threads_argument
+from hltp.training.presets import PRESETS
 
 # The experiment runner (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.
@@ -35,6 +36,13 @@ def register(subparsers) -> None:
                         "paper: the paper's recipe (default: cpu)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="train seeds 0..N-1 (default: the budget's, 2 for tiny and cpu, 3 for paper)")
+    p.add_argument("--preset", default=None, choices=list(PRESETS),
+                   help="train every run with this preset ('paper': the paper's configuration, see "
+                        "'hltp config show student --preset paper'); it then sets batch size and learning "
+                        "rates, the budget how much is trained. The comparison always uses 'paper'")
+    p.add_argument("--with-anchor", action="store_true",
+                   help="comparison: add every learned model again with the velocity anchor on, as extra rows "
+                        "(with the anchor's effect on each)")
     p.add_argument("--config", default=None, metavar="F.toml",
                    help="TOML applied to every training run (e.g. [train] device); the budget sets "
                         "epochs, batch size, lr and sample counts")
@@ -55,9 +63,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seeds must be at least 1, got {seeds}")
     start = time.perf_counter()
     runner = Runner(args.data, args.out, budget, tuple(range(seeds)), config_file=args.config,
-                    device=args.device, progress=args.progress)
+                    device=args.device, preset=args.preset, with_anchor=args.with_anchor, progress=args.progress)
     argv = ["hltp", "experiment", args.name, "--data", args.data, "--out", args.out, "--budget", args.budget,
             "--seeds", str(seeds)]  # the canonical form of this command, recorded in NAME.md/json
+    argv += ["--preset", args.preset] if args.preset else []
+    argv += ["--with-anchor"] if args.with_anchor else []
     argv += ["--config", args.config] if args.config else []
     argv += ["--device", args.device] if args.device else []
     for result, files in run_experiment(args.name, runner, argv):

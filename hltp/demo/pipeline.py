@@ -46,16 +46,18 @@ from hltp.io import atomic_write_json
 from hltp.plots.runs import PlotConfig, plot_runs
 from hltp.training.runs import TrainRequest, train
 
-# Small model sizes for a CPU demo; the defaults are the paper's (teacher 453 K, student 127 K).
+# Small model sizes for a CPU demo. The package defaults are full size but not the paper's student
+# (the default student has the one-shot decoder and every predictor the velocity anchor);
+# `--preset paper` is the paper's configuration (hltp/training/presets.py, docs/departures.md).
 DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
     "teacher": {"temporal.embed": 16, "temporal.hidden": 32, "temporal.heads": 2, "spatial.channels": 16,
                 "spatial.heads": 2, "spatial.head_features": 8, "itransformer.d_model": 16,
                 "itransformer.heads": 2, "itransformer.ff": 32, "itransformer.layers": 1,
                 "decoder.hidden": 32},
     "student": {"hidden": 32, "encoding": 16, "decoder.hidden": 32},
-    # 50 K instead of the published 195 K parameters, and the teacher's and student's constant-velocity
-    # anchor (not in CS-LSTM's paper): at the published size and without it, the demo's budget
-    # left CS-LSTM behind constant velocity (9.3 vs 7.9 m on the demo's test samples).
+    # Smaller than the published CS-LSTM, and with the teacher's and student's constant-velocity
+    # anchor (not in CS-LSTM's paper), so that the demo compares like with like: at the published
+    # size and without it, the demo's budget left CS-LSTM behind constant velocity.
     "cslstm": {"input_embedding_size": 16, "encoder_size": 32, "decoder_size": 64, "dyn_embedding_size": 16,
                "soc_conv_depth": 32, "conv_3x1_depth": 8, "velocity_anchor": True},
 }

@@ -5,8 +5,11 @@
 - ``cpu``: ``hltp experiment all`` within an hour on 2 CPU cores: the paper's model
   sizes on a seeded subset of 16,000 training samples for 2 epochs, two seeds (26 runs;
   about 40 min by the README's measured training throughputs: an estimate).
-- ``paper``: the paper's recipe (:class:`hltp.training.run_config.TrainConfig` defaults: Adam,
-  cosine 1e-3 -> 1e-5, batch 256, all samples), three seeds, every test sample.
+- ``paper``: the package's full recipe (:class:`hltp.training.run_config.TrainConfig` defaults:
+  Adam, cosine 1e-3 -> 1e-5, batch 256 as the paper states; 10 epochs, which the paper does not
+  state), all samples, three seeds (the paper states no seed count), every test sample. The
+  paper's configuration itself (no anchor, its decoder, loss form and restarts) is
+  ``--preset paper`` (:mod:`hltp.training.presets`), which any budget takes.
 
 >>> BUDGETS["tiny"].train_overrides("teacher")[:2]
 ['train.max_train_samples=48', 'train.max_val_samples=16']
@@ -23,7 +26,7 @@ from hltp.training.run_config import TrainConfig
 
 _PAPER = TrainConfig()
 
-# Toy sizes for the tiny budget (the defaults are the paper's: teacher 453 K, student 127 K).
+# Toy sizes for the tiny budget; the other budgets keep the model defaults.
 TINY_MODEL_OVERRIDES: dict[str, tuple[str, ...]] = {
     "teacher": ("temporal.embed=8", "temporal.hidden=8", "temporal.heads=1", "spatial.channels=8",
                 "spatial.heads=1", "spatial.head_features=4", "itransformer.d_model=8",

@@ -29,9 +29,9 @@ PRESET = "fp32"
 def measure(runner: Runner, spec: RunSpec) -> tuple[dict, dict]:
     """Energy and bench reports of ``spec``'s first seed, cached under OUT/measure/."""
     seed = runner.seeds[0]
-    folder = runner.out / "measure"
-    return measure_run(runner.train(spec, seed), runner.data, folder / f"energy_{spec.name}-seed{seed}.json",
-                       folder / f"bench_{spec.name}-seed{seed}.json", runner.budget.measure)
+    folder, name = runner.out / "measure", runner.folder_name(spec)
+    return measure_run(runner.train(spec, seed), runner.data, folder / f"energy_{name}-seed{seed}.json",
+                       folder / f"bench_{name}-seed{seed}.json", runner.budget.measure)
 
 
 def cost_columns(energy: dict, bench: dict) -> dict:

@@ -91,7 +91,9 @@ def write_result(out: Path, result: ExperimentResult, record: dict[str, Any], ar
     b, data = record["budget"], record["data"]
     lines = [f"# {result.title}", "",
              f"Budget `{b['name']}` ({b['epochs']} epochs on {b['max_train_samples'] or 'all'} training "
-             f"samples per epoch, batch {b['batch_size']}, lr {b['lr']:g}); seeds {record['seeds']}; "
+             f"samples per epoch, batch {b['batch_size']}, lr {b['lr']:g}"
+             + (f"; --preset {record['preset']}: its batch size and learning rates instead"
+                if record.get("preset") else "") + f"); seeds {record['seeds']}; "
              f"data `{data['dir']}` (hash {data['hash']}), {record['eval']['max_samples'] or 'all'} of "
              f"{data['splits'].get('test', '?')} test samples scored. RMSE in m on the most likely "
              "predicted maneuver.", ""]

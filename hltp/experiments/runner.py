@@ -9,7 +9,11 @@ An experiment folder ``OUT`` holds::
 
 Runs are shared between experiments by their :class:`RunSpec` name, so ``all``
 trains the teacher once for the comparison, the complexity table and the KDM
-curves. A finished run is reported as done and reused, a killed one resumed,
+curves. A folder has a preset (``hltp experiment --preset paper``: every run under
+it) or none; a spec that names another preset than its folder's (the comparison's
+runs are always the paper's) trains in ``OUT/runs/NAME_PRESET/``. Under a preset,
+the preset sets the recipe (batch size, learning rates, schedule) and the budget
+only how much is trained (epochs, samples, at ``tiny`` the toy model sizes). A finished run is reported as done and reused, a killed one resumed,
 and a run folder made by another command is refused (never silently mixed in).
 """
 
@@ -26,6 +30,7 @@ from hltp.errors import UserError
 from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import Budget
 from hltp.io import atomic_write_json
+from hltp.training.presets import check_preset, pinned_keys
 from hltp.training.runs import TrainRequest, open_data, train
 
 
@@ -41,6 +46,7 @@ class RunSpec:
     overrides: tuple[str, ...] = ()  # --set items beyond the budget's
     teacher: "RunSpec | None" = None  # a distilled student's teacher run
     alone: bool = False             # a student trained without a teacher (--no-teacher)
+    preset: str | None = None       # --preset of this run (and its teacher's); None: the folder's
 
 
 @dataclass
@@ -51,6 +57,8 @@ class Runner:
     seeds: tuple[int, ...]
     config_file: str | None = None
     device: str | None = None
+    preset: str | None = None       # every run's --preset unless its spec names one
+    with_anchor: bool = False       # the comparison adds every model anchored (--with-anchor)
     progress: bool = False
     log: Callable[[str], None] = print
     commands: list[dict[str, Any]] = field(default_factory=list)
@@ -58,6 +66,7 @@ class Runner:
 
     def __post_init__(self) -> None:
         self.data, self.out = Path(self.data), Path(self.out)
+        check_preset(self.preset)
         manifest = open_data(self.data).manifest
         self.data_hash = manifest["hash"]
         self.manifest = manifest
@@ -66,26 +75,41 @@ class Runner:
 
     def _check_folder(self) -> None:
         marker = self.out / "experiment.json"
-        settings = json.loads(json.dumps({"budget": asdict(self.budget), "data_hash": self.data_hash}))
+        settings = {"budget": asdict(self.budget), "data_hash": self.data_hash}
+        if self.preset:  # absent without one, so folders written before presets still match
+            settings["preset"] = self.preset
+        settings = json.loads(json.dumps(settings))
         if marker.exists():
             previous = json.loads(marker.read_text())
             if previous != settings:
-                raise UserError(f"{self.out}: holds experiments of budget {previous['budget']['name']!r} on "
-                                f"data {previous['data_hash']}; rerun with those or choose another --out")
+                preset = f" with --preset {previous['preset']}" if previous.get("preset") else " with no --preset"
+                raise UserError(f"{self.out}: holds experiments of budget {previous['budget']['name']!r}{preset} "
+                                f"on data {previous['data_hash']}; rerun with those or choose another --out")
         atomic_write_json(marker, settings)
 
     def start_experiment(self) -> None:
         self.commands, self._done = [], set()
 
     # --- training -------------------------------------------------------------------------
+    def preset_of(self, spec: RunSpec) -> str | None:
+        return spec.preset or self.preset
+
+    def folder_name(self, spec: RunSpec) -> str:
+        """``spec.name``, with ``_PRESET`` where the spec's preset is not this folder's."""
+        preset = self.preset_of(spec)
+        return spec.name if preset == self.preset else f"{spec.name}_{preset}"
+
     def run_dir(self, spec: RunSpec, seed: int) -> Path:
-        return self.out / "runs" / spec.name / f"seed{seed}"
+        return self.out / "runs" / self.folder_name(spec) / f"seed{seed}"
 
     def train_command(self, spec: RunSpec, seed: int) -> list[str]:
-        """The exact ``hltp train`` argv of ``spec`` at ``seed`` under this budget."""
-        b = self.budget
+        """The exact ``hltp train`` argv of ``spec`` at ``seed`` under this budget (and preset)."""
+        b, preset = self.budget, self.preset_of(spec)
+        recipe = {k for k in pinned_keys(preset, spec.kind) if k.startswith("train.") and k != "train.epochs"}
         argv = ["hltp", "train", spec.kind, "--data", str(self.data), "--out", str(self.run_dir(spec, seed)),
-                "--epochs", str(b.epochs), "--batch-size", str(b.batch_size), "--seed", str(seed)]
+                "--epochs", str(b.epochs)]
+        argv += [] if "train.batch_size" in recipe else ["--batch-size", str(b.batch_size)]
+        argv += ["--seed", str(seed)] + (["--preset", preset] if preset else [])
         if spec.teacher is not None:
             argv += ["--teacher", str(self.run_dir(spec.teacher, seed))]
         if spec.alone:
@@ -94,14 +118,15 @@ class Runner:
             argv += ["--config", self.config_file]
         if self.device:
             argv += ["--device", self.device]
-        for item in [*b.train_overrides(spec.kind), *spec.overrides, f"train.progress={self.progress}"]:
+        budget_items = [i for i in b.train_overrides(spec.kind) if i.split("=", 1)[0] not in recipe]
+        for item in [*budget_items, *spec.overrides, f"train.progress={self.progress}"]:
             argv += ["--set", item]
         return argv
 
     def train(self, spec: RunSpec, seed: int) -> Path:
         """Train ``spec`` at ``seed`` (its teacher first), or reuse or resume it; its run folder."""
         run = self.run_dir(spec, seed)
-        if (spec.name, seed) in self._done:
+        if (self.folder_name(spec), seed) in self._done:
             return run
         teacher = self.train(spec.teacher, seed) if spec.teacher is not None else None
         argv = self.train_command(spec, seed)
@@ -112,19 +137,20 @@ class Runner:
         if (run / ck.CHECKPOINT_NAME).exists():
             ckpt = ck.load_checkpoint(run, expected_kind=spec.kind)
             status = "done" if ckpt.get("finished") else "resumed"
-        self.log(f"{spec.name} seed {seed}: {STATUS_VERB[status]} {run}")
+        self.log(f"{self.folder_name(spec)} seed {seed}: {STATUS_VERB[status]} {run}")
         if status != "done":
             run.mkdir(parents=True, exist_ok=True)
             atomic_write_json(record, {"command": argv})
             sets = argv[argv.index("--set"):][1::2]
+            batch = int(argv[argv.index("--batch-size") + 1]) if "--batch-size" in argv else None
             train(TrainRequest(kind=spec.kind, data=str(self.data), out=str(run),
                                teacher=str(teacher) if teacher else None, alone=spec.alone,
                                config_file=self.config_file, overrides=sets, epochs=self.budget.epochs,
-                               batch_size=self.budget.batch_size, seed=seed, device=self.device,
-                               resume=status == "resumed"))
-        self.commands.append({"run": spec.name, "seed": seed, "status": status, "command": shlex.join(argv),
+                               batch_size=batch, seed=seed, device=self.device,
+                               resume=status == "resumed", preset=self.preset_of(spec)))
+        self.commands.append({"run": self.folder_name(spec), "seed": seed, "status": status, "command": shlex.join(argv),
                               "config": json.loads((run / ck.CONFIG_NAME).read_text())})
-        self._done.add((spec.name, seed))
+        self._done.add((self.folder_name(spec), seed))
         return run
 
     # --- evaluation -----------------------------------------------------------------------
@@ -152,7 +178,7 @@ class Runner:
         suffix = (f"-missing{missing_s:g}" if missing_s else "") + ("-h" if half_history else "")
         epoch = json.loads((run / ck.CONFIG_NAME).read_text()).get("train", {}).get("epochs")
         request = {"run": str(run), "epochs": epoch, "data": self.data_hash, "eval": asdict(cfg) | {"progress": None}}
-        return self._cached(f"{spec.name}-seed{seed}{suffix}", request,
+        return self._cached(f"{self.folder_name(spec)}-seed{seed}{suffix}", request,
                             lambda: evaluate_run(run, self.data, cfg))
 
     def evaluate_cv(self, *, missing_s: float | None = None) -> dict:
@@ -167,7 +193,7 @@ class Runner:
 
     def record(self) -> dict[str, Any]:
         """What NAME.json records about how its numbers were made."""
-        return {"budget": asdict(self.budget), "seeds": list(self.seeds),
+        return {"budget": asdict(self.budget), "preset": self.preset, "seeds": list(self.seeds),
                 "data": {"dir": str(self.data.resolve()), "hash": self.data_hash,
                          "splits": {k: v.get("samples") for k, v in self.manifest.get("splits", {}).items()}},
                 "eval": asdict(self.eval_config()) | {"progress": None},

@@ -1,0 +1,108 @@
+"""--preset paper: what it sets, its precedence, the paper's loss form and the warm restarts."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import pytest
+import torch
+
+import tiny_registry
+from hltp import losses
+from hltp.cli import main
+from hltp.data.synthetic import synthetic_batch
+from hltp.errors import UserError
+from hltp.models.registry import build_model, default_config
+from hltp.training.checkpoint import load_checkpoint
+from hltp.training.objectives import LossConfig, SupervisedObjective
+from hltp.training.presets import PAPER, PAPER_TEXT, SILENT, preset_overrides
+from hltp.training.runs import DEFAULT_REGISTRY, TrainRequest, train
+from hltp.training.run_config import resolve_run
+
+
+def shown(capsys, *argv: str) -> tuple[dict, list[str]]:
+    assert main(["config", "show", *argv]) == 0
+    text = capsys.readouterr().out
+    return tomllib.loads(text), [line for line in text.splitlines() if line.startswith("# ")]
+
+
+def test_config_show_student_preset_paper_prints_the_papers_configuration(capsys):
+    cfg, comments = shown(capsys, "student", "--preset", "paper")
+    assert cfg["model"]["velocity_anchor"] is False
+    assert cfg["model"]["decoder"]["kind"] == "lstm" and cfg["model"]["readout"] == "features"
+    assert cfg["objective"]["loss"]["traj_nll"] == "paper" and cfg["objective"]["loss"]["maneuver_loss"] == "mse"
+    assert (cfg["train"]["batch_size"], cfg["train"]["lr"], cfg["train"]["lr_min"]) == (256, 1e-3, 1e-5)
+    assert cfg["train"]["restart_epochs"] == 1
+    # One comment per item that applies to the student, saying where its value comes from.
+    items = [p for p in PAPER if "student" in p.kinds]
+    listed = [c for c in comments if c.startswith("# model.") or c.startswith("# train.")
+              or c.startswith("# objective.")]
+    assert len(listed) == len(items) == 15
+    assert sum(f"[{SILENT}]" in c for c in listed) == 5 and sum(f"[{PAPER_TEXT}]" in c for c in listed) == 10
+    # Without the preset the project's defaults stay: the anchor and the one-shot decoder.
+    plain, _ = shown(capsys, "student")
+    assert plain["model"]["velocity_anchor"] is True and plain["model"]["decoder"]["kind"] == "oneshot"
+    assert plain["objective"]["loss"]["traj_nll"] == "gt_mode" and plain["train"]["restart_epochs"] == 0
+
+
+def test_preset_sits_under_config_set_and_flags(tmp_path):
+    toml = tmp_path / "c.toml"
+    toml.write_text("[train]\nlr = 0.005\n")
+    train_cfg, model_cfg, objective_cfg = resolve_run(
+        DEFAULT_REGISTRY, "teacher", toml, ["model.velocity_anchor=true"], {"batch_size": 32}, preset="paper")
+    assert train_cfg.lr == 0.005 and train_cfg.lr_min == 1e-5   # TOML over the preset
+    assert model_cfg.velocity_anchor is True                      # --set over the preset
+    assert train_cfg.batch_size == 32 and train_cfg.restart_epochs == 1  # a flag over it
+    assert objective_cfg.loss.traj_nll == "paper"
+    cs_train, cs_model, cs_objective = resolve_run(DEFAULT_REGISTRY, "cslstm", None, (), preset="paper")
+    # CS-LSTM: the same recipe and no anchor, its authors' own loss.
+    assert (cs_train.batch_size, cs_train.restart_epochs, cs_model.velocity_anchor) == (256, 1, False)
+    assert (cs_objective.loss.traj_nll, cs_objective.loss.maneuver_loss) == ("gt_mode", "ce")
+    assert not any(i.startswith("model.decoder") for i in preset_overrides("paper", "cslstm"))
+
+
+def test_unknown_preset_is_one_line():
+    with pytest.raises(UserError, match=r"^unknown preset 'book'; known: paper$"):
+        resolve_run(DEFAULT_REGISTRY, "student", None, (), preset="book")
+
+
+def test_paper_nll_sums_every_mode_over_the_valid_steps():
+    traj = torch.zeros(2, 6, 4, 5)
+    traj[..., 2:4] = 30.0                       # sigma = softplus(30) + 1e-3 = 30.001
+    target = torch.zeros(2, 4, 2)
+    mask = torch.tensor([[1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 0.0, 0.0]])
+    one = math.log(2 * math.pi * 30.001 ** 2)   # the NLL of each (mode, step) at the mean
+    per_sample = losses.summed_nll(traj, target, mask, reduction="none")
+    torch.testing.assert_close(per_sample, torch.tensor([24 * one, 12 * one]), rtol=1e-5, atol=0)
+    assert losses.summed_nll(traj, target, mask).item() == pytest.approx(18 * one, rel=1e-5)
+    # The ground-truth mode's mean per step scores one mode only: 1/(M T_valid) of the paper's sum here.
+    gt = losses.bivariate_nll(traj[:, 0], target, mask)
+    assert gt.item() == pytest.approx(one, rel=1e-5)
+
+
+def test_objective_traj_nll_paper_is_the_summed_nll_of_the_full_prediction():
+    torch.manual_seed(0)
+    cfg = default_config("student")
+    cfg.decoder.hidden, cfg.hidden, cfg.encoding = 8, 8, 8
+    model = build_model("student", cfg).eval()
+    batch = synthetic_batch(3, seed=1)
+    out = SupervisedObjective(model, LossConfig(traj_nll="paper"))(batch)
+    pred = model(batch)
+    expected = losses.summed_nll(pred.traj, batch.fut, batch.fut_mask)
+    torch.testing.assert_close(out.terms["traj"], expected)
+    gt_mode = SupervisedObjective(model, LossConfig())(batch).terms["traj"]
+    assert out.terms["traj"].item() > 6 * 20 * gt_mode.item()  # 6 modes x 25 steps, every mode scored
+
+
+def test_restart_epochs_restarts_the_cosine_every_epoch(tmp_path):
+    out = tmp_path / "r"
+    history = train(TrainRequest(kind="teacher", data="memory", out=str(out), epochs=2, batch_size=16, seed=5,
+                                 overrides=["train.progress=false", "train.lr=0.01", "train.lr_min=0.0001",
+                                            "train.restart_epochs=1"]),
+                    registry=tiny_registry, data=tiny_registry.MemoryData())
+    sched = load_checkpoint(out)["scheduler"]
+    assert sched["T_0"] == 6  # one epoch of 6 steps
+    # The last step of each epoch (step 5 of the 6 in its cycle) used the same rate: it restarted.
+    expected = 1e-4 + (0.01 - 1e-4) * (1 + math.cos(math.pi * 5 / 6)) / 2
+    assert [h["lr"] for h in history] == pytest.approx([expected, expected], rel=1e-9)
