@@ -43,18 +43,26 @@ def read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+PAPER_RUNS = ("teacher_paper", "student_paper", "cslstm_paper", "teacher_h_paper", "student_h_paper")
+
+
 def test_comparison_table_rows_columns_records_and_reuse(tiny, capsys):
     data, out = tiny
     result, printed = experiment("comparison", tiny, capsys)
     models = [r["model"] for r in result["rows"]]
     assert models == ["CV (constant velocity)", "CS-LSTM", "teacher, HLTP++(TM)", "student, HLTP++ (KDM)",
-                      "HLTP++(h): teacher on 1.5 s"]
+                      "HLTP++(h): teacher and student on 1.5 s", "teacher on 1.5 s, zero-shot (trained on 3 s)"]
     head = result["tables"][0]["head"]
-    assert head[1:7] == ["1 s", "2 s", "3 s", "4 s", "5 s", "AVG"]
+    assert head[1:8] == ["rule", "1 s", "2 s", "3 s", "4 s", "5 s", "AVG"]
     assert head[-3:] == ["paper, NGSIM AVG", "paper, HighD AVG", "paper, MoCAD AVG"]
+    assert [r["rule"] for r in result["rows"]] == ["-"] + ["--preset paper (no anchor)"] * 5
+    assert [r["run"] for r in result["rows"]] == [None, "cslstm_paper", "teacher_paper", "student_paper",
+                                                   "student_h_paper", "teacher_paper"]
+    assert [r["half_history"] for r in result["rows"]] == [False] * 5 + [True]
     student = result["rows"][3]
     assert student["seeds"] == 2 and len(student["avg_seeds"]) == 2
     assert student["paper_NGSIM_avg"] == paper.TABLE1["NGSIM"]["HLTP++"][-1] == 1.63
+    assert result["rows"][4]["paper_NGSIM_avg"] == paper.TABLE1["NGSIM"]["HLTP++ (h)"][-1]
     assert result["rows"][0]["paper_NGSIM_avg"] is None  # CV is not in the paper
     # Every other row is compared with HLTP++, and the mark agrees with the recorded spread.
     for row in result["rows"][:3]:
@@ -65,21 +73,71 @@ def test_comparison_table_rows_columns_records_and_reuse(tiny, capsys):
     manifest = json.loads((data / "manifest.json").read_text())
     assert result["data"]["hash"] == manifest["hash"] and result["seeds"] == [0, 1]
     trained = {(r["run"], r["seed"]) for r in result["runs"]}
-    assert trained == {(n, s) for n in ("teacher", "student", "cslstm") for s in (0, 1)}
+    assert trained == {(n, s) for n in PAPER_RUNS for s in (0, 1)}
     assert all(r["command"].startswith("hltp train ") and r["config"]["data"]["hash"] == manifest["hash"]
                for r in result["runs"])
+    # One rule for every learned model: the paper's configuration, no anchor, CS-LSTM included.
+    for r in result["runs"]:
+        assert "--preset paper" in r["command"] and "--batch-size" not in r["command"]
+        assert r["config"]["model"]["velocity_anchor"] is False and r["config"]["train"]["batch_size"] == 256
+        assert r["config"]["train"]["restart_epochs"] == 1
+    configs = {r["run"]: r["config"] for r in result["runs"] if r["seed"] == 0}
+    assert configs["teacher_h_paper"]["model"]["hist_steps"] == 8 and configs["teacher_paper"]["model"]["hist_steps"] is None
+    assert configs["student_h_paper"]["teacher"]["run"].endswith("teacher_h_paper/seed0")
+    assert configs["student_paper"]["objective"]["loss"]["traj_nll"] == "paper"
+    assert configs["cslstm_paper"]["objective"]["loss"]["traj_nll"] == "gt_mode"
     rows = read_csv(out / "comparison.csv")
     assert [r["model"] for r in rows] == models and "avg_std" in rows[0]
     md = (out / "comparison.md").read_text()
-    assert "| student, HLTP++ (KDM) |" in md and "hltp train student" in md
+    assert "| student, HLTP++ (KDM) | --preset paper (no anchor) |" in md and "hltp train student" in md
     assert (out / "comparison_rmse.png").read_bytes()[:8] == PNG and (out / "comparison_rmse.svg").exists()
-    assert "teacher seed 0: training" in printed
+    assert "teacher_paper seed 0: training" in printed
 
-    ckpt = (out / "runs" / "student" / "seed0" / "checkpoint.pt").read_bytes()
+    ckpt = (out / "runs" / "student_paper" / "seed0" / "checkpoint.pt").read_bytes()
     again, printed = experiment("comparison", tiny, capsys)
-    assert "teacher seed 0: done" in printed and "training" not in printed
-    assert (out / "runs" / "student" / "seed0" / "checkpoint.pt").read_bytes() == ckpt
+    assert "teacher_paper seed 0: done" in printed and "training" not in printed
+    assert (out / "runs" / "student_paper" / "seed0" / "checkpoint.pt").read_bytes() == ckpt
     assert again["rows"] == result["rows"] and {r["status"] for r in again["runs"]} == {"done"}
+
+
+def test_comparison_with_anchor_adds_every_model_anchored_with_its_effect(tiny, capsys):
+    data, out = tiny
+    assert main(["experiment", "comparison", "--data", str(data), "--out", str(out), *TINY, "--with-anchor"]) == 0
+    capsys.readouterr()
+    result = json.loads((out / "comparison.json").read_text())
+    rows = {r["model"]: r for r in result["rows"]}
+    anchored = [r for r in result["rows"] if r["rule"].endswith("model.velocity_anchor=true")]
+    assert len(result["rows"]) == 11 and len(anchored) == 5 and "--with-anchor" in result["command"]
+    for row in anchored:
+        plain = rows[row["model"].removesuffix(", anchored")]
+        assert row["run"] == plain["run"].replace("_paper", "_anchor_paper")
+        assert row["anchor_effect_avg"] == pytest.approx(row["avg_mean"] - plain["avg_mean"], abs=2e-4)
+    assert rows["CS-LSTM"]["anchor_effect_avg"] is None
+    configs = {r["run"]: r["config"] for r in result["runs"] if r["seed"] == 0}
+    assert configs["cslstm_anchor_paper"]["model"]["velocity_anchor"] is True
+    assert configs["student_anchor_paper"]["teacher"]["run"].endswith("teacher_anchor_paper/seed0")
+
+
+def test_a_preset_folder_names_its_runs_plainly_and_the_preset_sets_the_recipe(tiny, tmp_path):
+    from hltp.errors import UserError
+    from hltp.experiments import specs
+    from hltp.experiments.budget import BUDGETS
+    from hltp.experiments.runner import Runner
+
+    data, out = tiny
+    plain = Runner(data, tmp_path / "plain", BUDGETS["tiny"], (0,))
+    preset = Runner(data, tmp_path / "preset", BUDGETS["tiny"], (0,), preset="paper")
+    assert plain.folder_name(specs.paper(specs.STUDENT)) == "student_paper"
+    assert preset.folder_name(specs.paper(specs.STUDENT)) == preset.folder_name(specs.STUDENT) == "student"
+    argv = preset.train_command(specs.STUDENT, 0)
+    assert argv[argv.index("--preset") + 1] == "paper" and "--batch-size" not in argv
+    sets = argv[argv.index("--set"):][1::2]
+    assert "train.max_train_samples=48" in sets and "model.hidden=8" in sets  # the budget's size stays
+    assert not any(s.startswith("train.lr=") for s in sets)                  # the preset's recipe wins
+    argv = plain.train_command(specs.STUDENT, 0)
+    assert "--preset" not in argv and argv[argv.index("--batch-size") + 1] == "16" and "train.lr=0.003" in argv
+    with pytest.raises(UserError, match="with no --preset"):
+        Runner(data, tmp_path / "plain", BUDGETS["tiny"], (0,), preset="paper")
 
 
 def test_another_budget_in_the_same_folder_is_refused(tiny, capsys):
@@ -108,18 +166,27 @@ def test_complexity_rows_cost_columns_and_cached_reports(tiny, capsys):
     assert (out / "measure" / "bench_student-seed0.json").stat().st_mtime_ns == stamp  # reused, not re-timed
 
 
-def test_ablation_columns_a_to_g_in_the_papers_layout(tiny, capsys):
+def test_ablation_students_of_the_ablated_framework_in_the_papers_layout(tiny, capsys):
     result, _ = experiment("ablation", tiny, capsys)
-    assert [r["method"] for r in result["rows"]] == ["A", "B", "C", "D", "E", "F", "F′", "G teacher", "G student"]
-    runs = {r["method"]: (r["run"], r["compared_with"]) for r in result["rows"]}
-    assert runs["A"] == ("teacher_no_visual_pooling", "G teacher") and runs["F"] == ("student_alone", "G student")
-    table = result["tables"][0]
-    assert [row[0] for row in table["rows"]] == ["1", "2", "3", "4", "5", "AVG", "Δ AVG vs its full model"]
-    assert len(table["head"]) == 10 and all(len(row) == 10 for row in table["rows"])
-    assert result["tables"][1]["rows"][5][1] == "1.77/0.38"  # the paper's A, AVG, NGSIM/HighD
-    assert result["tables"][1]["head"] == ["Time (s)", "A", "B", "C", "D", "E", "F", "G"]
+    assert [r["method"] for r in result["rows"]] == ["A", "B", "C", "D", "E", "F", "F′", "G", "A teacher",
+                                                      "B teacher", "C teacher", "E teacher", "G teacher"]
+    runs = {r["method"]: (r["role"], r["run"], r["teacher_run"], r["compared_with"]) for r in result["rows"]}
+    assert runs["A"] == ("student", "student_from_no_visual_pooling", "teacher_no_visual_pooling", "G")
+    assert runs["E"] == ("student", "student_from_unimodal", "teacher_unimodal", "G")
+    assert runs["F"] == ("student", "student_alone", None, "G") and runs["G"][1:] == ("student", "teacher", None)
+    assert runs["A teacher"] == ("teacher", "teacher_no_visual_pooling", None, "G teacher")
+    configs = {r["run"]: r["config"]["model"] for r in result["runs"] if r["seed"] == 0}
+    assert configs["student_from_no_visual_pooling"]["visual_pooling"] is False  # A: the student's input too
+    assert configs["student_from_unimodal"]["multimodal"] is False
+    assert configs["student_from_no_spatial_encoder"]["visual_pooling"] is True
+    students, teachers, published = result["tables"]
+    assert [row[0] for row in students["rows"]] == ["1", "2", "3", "4", "5", "AVG", "Δ AVG vs G"]
+    assert len(students["head"]) == 9 and all(len(row) == 9 for row in students["rows"])
+    assert len(teachers["head"]) == 6 and teachers["rows"][-1][0] == "Δ AVG vs G teacher"
+    assert published["rows"][5][1] == "1.77/0.38"  # the paper's A, AVG, NGSIM/HighD
+    assert published["head"] == ["Time (s)", "A", "B", "C", "D", "E", "F", "G"]
     assert result["rows"][0]["paper_HighD_5s"] == 0.78 and result["rows"][6]["paper_NGSIM_avg"] is None
-    assert runs["F′"] == ("student_fixed", "G student")
+    assert result["rows"][8]["paper_NGSIM_avg"] is None  # the paper reports no ablated teacher
 
 
 def test_fasnn_ablation_rows_and_switches(tiny, capsys):
