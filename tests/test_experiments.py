@@ -12,10 +12,12 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 
 from hltp.cli import main
 from hltp.experiments import paper
 from hltp.experiments.specs import PAPER_STUDENT
+from hltp.runtime.machine import format_stamp
 from single_thread import one_thread  # noqa: F401 (autouse fixture)
 
 TINY = ["--budget", "tiny", "--seeds", "2"]
@@ -90,6 +92,10 @@ def test_comparison_table_rows_columns_records_and_reuse(tiny, capsys):
     assert [r["model"] for r in rows] == models and "avg_std" in rows[0]
     md = (out / "comparison.md").read_text()
     assert "| student, HLTP++ (KDM) | --preset paper (no anchor) |" in md and "hltp train student" in md
+    # Stamped with the machine: the .md's caption line is the .json's record, formatted.
+    machine = result["machine"]
+    assert machine["torch"] == torch.__version__.split("+")[0] and machine["threads"] == 1
+    assert f"Machine: {format_stamp(machine)}." in md.splitlines()
     assert (out / "comparison_rmse.png").read_bytes()[:8] == PNG and (out / "comparison_rmse.svg").exists()
     assert "teacher_paper seed 0: training" in printed
 
@@ -123,20 +129,21 @@ def test_a_preset_folder_names_its_runs_plainly_and_the_preset_sets_the_recipe(t
     from hltp.experiments import specs
     from hltp.experiments.budget import BUDGETS
     from hltp.experiments.runner import Runner
+    from hltp.training.runs import train_argv
 
     data, out = tiny
     plain = Runner(data, tmp_path / "plain", BUDGETS["tiny"], (0,))
     preset = Runner(data, tmp_path / "preset", BUDGETS["tiny"], (0,), preset="paper")
     assert plain.folder_name(specs.paper(specs.STUDENT)) == "student_paper"
     assert preset.folder_name(specs.paper(specs.STUDENT)) == preset.folder_name(specs.STUDENT) == "student"
-    argv = preset.train_command(specs.STUDENT, 0)
+    argv = train_argv(preset.train_request(specs.STUDENT, 0))
     assert argv[argv.index("--preset") + 1] == "paper" and "--batch-size" not in argv
     sets = argv[argv.index("--set"):][1::2]
     assert "train.max_train_samples=48" in sets and "model.hidden=8" in sets  # the budget's size stays
     assert not any(s.startswith("train.lr=") for s in sets)                  # the preset's recipe wins
-    argv = plain.train_command(specs.STUDENT, 0)
+    argv = train_argv(plain.train_request(specs.STUDENT, 0))
     assert "--preset" not in argv and argv[argv.index("--batch-size") + 1] == "16" and "train.lr=0.003" in argv
-    with pytest.raises(UserError, match="with no --preset"):
+    with pytest.raises(UserError, match="holds an experiment made with other options"):
         Runner(data, tmp_path / "plain", BUDGETS["tiny"], (0,), preset="paper")
 
 
