@@ -40,6 +40,11 @@ STATED = {
     "experiments.md": lambda s: (s["tiny"].train_overrides("student")[:2]
                                  == ["train.max_train_samples=48", "train.max_val_samples=16"]
                                  and (s["paper"].epochs, s["paper"].batch_size, s["paper"].seeds) == (10, 256, 3)),
+    # The paper's student: no anchor, the LSTM decoder, the summed NLL, restarts; the defaults keep theirs.
+    "departures.md": lambda s: ((s["model"].velocity_anchor, s["model"].decoder.kind, s["objective"].loss.traj_nll,
+                                 s["train"].restart_epochs, s["train"].batch_size) == (False, "lstm", "paper", 1, 256)
+                                and (s["default_model"].velocity_anchor, s["default_train"].restart_epochs) == (True, 0)
+                                and "model.velocity_anchor=false" in s["paper_items"]),
     # After the 8th step the streaming graph's prediction is the sequence model's.
     "deployment.md": lambda s: s["traj"].shape == (1, 6, 25, 5) and _close(s["traj"], s["student"], s["sample"]),
 }

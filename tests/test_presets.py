@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from pathlib import Path
 
 import pytest
 import torch
@@ -18,7 +19,17 @@ from hltp.training.checkpoint import load_checkpoint
 from hltp.training.objectives import LossConfig, SupervisedObjective
 from hltp.training.presets import PAPER, PAPER_TEXT, SILENT, preset_overrides
 from hltp.training.runs import DEFAULT_REGISTRY, TrainRequest, train
-from hltp.training.run_config import resolve_run
+from hltp.training.run_config import SECTIONS, resolve_run
+from hltp.config import to_dict
+
+DEPARTURES = Path(__file__).resolve().parents[1] / "docs" / "departures.md"
+
+
+def flat(tables: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in tables.items():
+        out.update(flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value})
+    return out
 
 
 def shown(capsys, *argv: str) -> tuple[dict, list[str]]:
@@ -38,8 +49,9 @@ def test_config_show_student_preset_paper_prints_the_papers_configuration(capsys
     items = [p for p in PAPER if "student" in p.kinds]
     listed = [c for c in comments if c.startswith("# model.") or c.startswith("# train.")
               or c.startswith("# objective.")]
-    assert len(listed) == len(items) == 15
-    assert sum(f"[{SILENT}]" in c for c in listed) == 5 and sum(f"[{PAPER_TEXT}]" in c for c in listed) == 10
+    assert len(listed) == len(items) == 16
+    assert sum(f"[{SILENT}]" in c for c in listed) == 5 and sum(f"[{PAPER_TEXT}]" in c for c in listed) == 11
+    assert cfg["objective"]["kdm"]["log_var_lr_scale"] == 1.0
     # Without the preset the project's defaults stay: the anchor and the one-shot decoder.
     plain, _ = shown(capsys, "student")
     assert plain["model"]["velocity_anchor"] is True and plain["model"]["decoder"]["kind"] == "oneshot"
@@ -106,3 +118,16 @@ def test_restart_epochs_restarts_the_cosine_every_epoch(tmp_path):
     # The last step of each epoch (step 5 of the 6 in its cycle) used the same rate: it restarted.
     expected = 1e-4 + (0.01 - 1e-4) * (1 + math.cos(math.pi * 5 / 6)) / 2
     assert [h["lr"] for h in history] == pytest.approx([expected, expected], rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["teacher", "student", "cslstm"])
+def test_every_value_the_preset_changes_is_a_documented_departure(kind):
+    """docs/departures.md names the switch of every default that --preset paper changes."""
+    def resolved(preset):
+        return flat({n: to_dict(c) for n, c in zip(SECTIONS, resolve_run(DEFAULT_REGISTRY, kind, None, (),
+                                                                          preset=preset))})
+    default, paper = resolved(None), resolved("paper")
+    changed = sorted(k for k in default if default[k] != paper[k])
+    assert changed  # the preset changes something for every kind (at least the restarts)
+    text = DEPARTURES.read_text()
+    assert [k for k in changed if f"`{k}=" not in text] == []

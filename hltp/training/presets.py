@@ -60,6 +60,9 @@ PAPER: tuple[PresetItem, ...] = (
                "the batch mean of that per-sample sum is our choice (the paper gives no batch reduction)"),
     PresetItem("objective.loss.maneuver_loss=mse", _PREDICTORS, PAPER_TEXT,
                "'we adopt the Mean Squared Error (MSE) loss L_man'"),
+    PresetItem("objective.kdm.log_var_lr_scale=1", ("student",), PAPER_TEXT,
+               "KDM's sigma_t, sigma_m, sigma_s, sigma_d are 'learnable' beside W under the one Adam optimizer; "
+               "the text gives them no learning rate of their own"),
     PresetItem("train.batch_size=256", _ALL, PAPER_TEXT, "'a training batch size of 256'"),
     PresetItem("train.lr=0.001", _ALL, PAPER_TEXT, "'learning rates ranging from 10^-3 to 10^-5' (Adam)"),
     PresetItem("train.lr_min=1e-05", _ALL, PAPER_TEXT, "'learning rates ranging from 10^-3 to 10^-5'"),
