@@ -34,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
     p.add_argument("--budget", default="cpu", choices=list(BUDGETS),
                    help="tiny: seconds (a smoke test); cpu: about an hour for all on 2 cores; "
-                        "paper: the paper's recipe (default: cpu)")
+                        "paper: all samples, batch 256, lr 1e-3 to 1e-5, 10 epochs, 3 seeds (default: cpu)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="train seeds 0..N-1 (default: the budget's, 2 for tiny and cpu, 3 for paper)")
     p.add_argument("--preset", default=None, choices=list(PRESETS),

@@ -1,8 +1,8 @@
-"""The resolved configuration of a training run: defaults < TOML < ``--set`` < flags.
+"""The resolved configuration of a training run: defaults < preset < TOML < ``--set`` < flags.
 
 A run is ``kind`` (teacher, student, cslstm) plus three tables: ``[train]``
-(:class:`TrainConfig`, the paper's recipe by default), ``[model]`` (the model
-registry's ``default_config(kind)``) and ``[objective]`` (its
+(:class:`TrainConfig`: Adam, batch 256, lr 1e-3 -> 1e-5 as the paper states),
+``[model]`` (the model registry's ``default_config(kind)``) and ``[objective]`` (its
 ``default_objective_config(kind)``: losses, KDM), each resolved by
 :func:`hltp.config.resolve`. The resolved result, with the dataset's manifest hash
 and the teacher run, is saved as ``RUN/config.json`` and inside every checkpoint.

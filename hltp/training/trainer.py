@@ -1,9 +1,9 @@
-"""Training loop: the paper's recipe, resumable to the step, seeded, DDP-ready.
+"""Training loop: Adam, a cosine schedule, resumable to the step, seeded, DDP-ready.
 
 Adam over every learnable parameter of the objective (the model and, for the
 student, the KDM sigmas, in the groups of ``objective.param_groups`` where it
-has one), ``CosineAnnealingWarmRestarts`` stepped per batch from
-``lr`` to ``lr_min``, gradient clipping, and per epoch: validation loss and
+has one), ``CosineAnnealingWarmRestarts`` stepped per batch from ``lr`` to
+``lr_min`` with period ``restart_epochs`` (0: the whole run, so no restart), gradient clipping, and per epoch: validation loss and
 RMSE, a row in ``RUN/metrics.csv``, TensorBoard scalars when installed, and an
 atomic checkpoint. Shuffling depends only on ``(seed, epoch)`` and the RNG states
 are checkpointed, so a run killed at any point and resumed ends with the same
