@@ -62,12 +62,14 @@ def test_preset_sits_under_config_set_and_flags(tmp_path):
     toml = tmp_path / "c.toml"
     toml.write_text("[train]\nlr = 0.005\n")
     train_cfg, model_cfg, objective_cfg = resolve_run(
-        DEFAULT_REGISTRY, "teacher", toml, ["model.velocity_anchor=true"], {"batch_size": 32}, preset="paper")
+        DEFAULT_REGISTRY, "teacher", toml, ["model.velocity_anchor=true"], {"batch_size": 32},
+        base=preset_overrides("paper", "teacher"))
     assert train_cfg.lr == 0.005 and train_cfg.lr_min == 1e-5   # TOML over the preset
     assert model_cfg.velocity_anchor is True                      # --set over the preset
     assert train_cfg.batch_size == 32 and train_cfg.restart_epochs == 1  # a flag over it
     assert objective_cfg.loss.traj_nll == "paper"
-    cs_train, cs_model, cs_objective = resolve_run(DEFAULT_REGISTRY, "cslstm", None, (), preset="paper")
+    cs_train, cs_model, cs_objective = resolve_run(DEFAULT_REGISTRY, "cslstm", None, (),
+                                                   base=preset_overrides("paper", "cslstm"))
     # CS-LSTM: the same recipe and no anchor, its authors' own loss.
     assert (cs_train.batch_size, cs_train.restart_epochs, cs_model.velocity_anchor) == (256, 1, False)
     assert (cs_objective.loss.traj_nll, cs_objective.loss.maneuver_loss) == ("gt_mode", "ce")
@@ -76,7 +78,7 @@ def test_preset_sits_under_config_set_and_flags(tmp_path):
 
 def test_unknown_preset_is_one_line():
     with pytest.raises(UserError, match=r"^unknown preset 'book'; known: paper$"):
-        resolve_run(DEFAULT_REGISTRY, "student", None, (), preset="book")
+        preset_overrides("book", "student")
 
 
 def test_paper_nll_sums_every_mode_over_the_valid_steps():
@@ -124,8 +126,8 @@ def test_restart_epochs_restarts_the_cosine_every_epoch(tmp_path):
 def test_every_value_the_preset_changes_is_a_documented_departure(kind):
     """docs/departures.md names the switch of every default that --preset paper changes."""
     def resolved(preset):
-        return flat({n: to_dict(c) for n, c in zip(SECTIONS, resolve_run(DEFAULT_REGISTRY, kind, None, (),
-                                                                          preset=preset))})
+        configs = resolve_run(DEFAULT_REGISTRY, kind, None, (), base=preset_overrides(preset, kind))
+        return flat({n: to_dict(c) for n, c in zip(SECTIONS, configs)})
     default, paper = resolved(None), resolved("paper")
     changed = sorted(k for k in default if default[k] != paper[k])
     assert changed  # the preset changes something for every kind (at least the restarts)

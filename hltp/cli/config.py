@@ -6,7 +6,7 @@ import argparse
 
 from hltp.cli.args import MODEL_KINDS, add_config_argument, add_set_argument
 from hltp.config import to_dict, to_toml
-from hltp.training.presets import PRESETS, describe
+from hltp.training.presets import PRESETS, describe, preset_overrides
 from hltp.training.run_config import SECTIONS, resolve_run
 
 # The model and objective registries (torch) are imported inside run(), not here, so that
@@ -38,7 +38,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from hltp.training.runs import DEFAULT_REGISTRY
 
-    configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides, preset=args.preset)
+    configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides,
+                          base=preset_overrides(args.preset, args.kind))
     tables = {name: to_dict(cfg) for name, cfg in zip(SECTIONS, configs)}
     head = [f"# hltp train {args.kind}: defaults < --preset < --config < --set"]
     if args.preset:

@@ -22,7 +22,6 @@ from typing import Any
 
 from hltp.config import Overrides, from_dict, parse_overrides, read_toml, renamed_keys, resolve, to_dict, to_toml
 from hltp.errors import UserError
-from hltp.training.presets import preset_overrides
 
 
 SECTIONS = ("train", "model", "objective")
@@ -107,16 +106,15 @@ def resolve_section(section: str, default: Any, config_file: str | Path | None, 
 
 
 def resolve_run(registry, kind: str, config_file: str | Path | None, overrides: Overrides,
-                flags: dict[str, Any] | None = None, preset: str | None = None) -> tuple[TrainConfig, Any, Any]:
+                flags: dict[str, Any] | None = None, base: Overrides = ()) -> tuple[TrainConfig, Any, Any]:
     """``(train, model, objective)`` configs of a new run of ``kind``: each section's
     defaults (:class:`TrainConfig`, ``registry.default_config(kind)``,
-    ``registry.default_objective_config(kind)``), with the items of ``preset``
-    (:mod:`hltp.training.presets`, ``--preset paper``) over them, resolved by
+    ``registry.default_objective_config(kind)``), with the ``base`` items over them (a
+    preset's: :func:`hltp.training.presets.preset_overrides`), resolved by
     :func:`resolve_section`; the CLI ``flags`` are ``[train]``'s."""
-    pinned = preset_overrides(preset, kind)
     defaults = {"train": TrainConfig(), "model": registry.default_config(kind),
                 "objective": registry.default_objective_config(kind)}
-    based = {name: resolve_section(name, d, None, pinned) for name, d in defaults.items()}
+    based = {name: resolve_section(name, d, None, base) for name, d in defaults.items()}
     return (resolve_section("train", based["train"], config_file, overrides, flags),
             resolve_section("model", based["model"], config_file, overrides),
             resolve_section("objective", based["objective"], config_file, overrides))

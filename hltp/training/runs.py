@@ -27,6 +27,7 @@ from hltp.runtime.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
 from hltp.runtime.precision import check_precision
+from hltp.training.presets import preset_overrides
 from hltp.training.run_config import RunConfig, check_data_fits, resolve_run, run_relative, stored_path
 from hltp.training.teacher_cache import taught_split, teacher_hash
 from hltp.models import registry as model_registry
@@ -158,7 +159,8 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         alone = bool(cfg.teacher.get("alone", False))
     else:
         train_cfg, model_cfg, objective_cfg = resolve_run(registry, req.kind, req.config_file,
-                                                          req.overrides, _flags(req), preset=req.preset)
+                                                          req.overrides, _flags(req),
+                                                          base=preset_overrides(req.preset, req.kind))
         teacher_run, alone = req.teacher, req.alone
         if teacher_run:
             teacher_entry = {"run": run_relative(teacher_run, out)}
