@@ -151,7 +151,8 @@ def test_another_budget_in_the_same_folder_is_refused(tiny, capsys):
     data, out = tiny
     experiment("comparison", tiny, capsys)
     assert main(["experiment", "comparison", "--data", str(data), "--out", str(out), "--budget", "cpu"]) == 2
-    assert "budget 'tiny'" in capsys.readouterr().err
+    err = capsys.readouterr().err  # io.claim_folder's line, naming the folder's settings
+    assert "holds an experiment made with other options" in err and "'name': 'tiny'" in err
 
 
 def test_complexity_rows_cost_columns_and_cached_reports(tiny, capsys):
