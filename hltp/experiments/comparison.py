@@ -103,8 +103,9 @@ def run(runner: Runner) -> ExperimentResult:
          Table(["Published model (dataset)", *(f"{h} s" for h in range(1, 6)), "AVG"], published_rows,
                f"The paper's numbers, {paper.TABLE1_SOURCE}; the teacher's AVG from {paper.COMPLEXITY_SOURCE}:")],
         rows, notes=[spread_legend(len(runner.seeds)),
-                     f"Every learned model is trained under `{RULE_PAPER}` (docs/departures.md): CS-LSTM gets "
-                     "the same recipe and no anchor, and keeps its authors' own loss."
+                     f"Every learned model is trained under `{RULE_PAPER}` (docs/departures.md), whose batch "
+                     "size, learning rates and restarts replace the budget's: CS-LSTM gets the same recipe and "
+                     "no anchor, and keeps its authors' own loss."
                      + (f" Rows `, anchored` add `{specs.ANCHOR}` to the model and, for a student, its teacher; "
                         "'Δ AVG from the anchor' is that row's average minus the same model's unanchored one."
                         if runner.with_anchor else " `--with-anchor` adds every model anchored as extra rows."),
