@@ -9,12 +9,14 @@ An experiment folder ``OUT`` holds::
 
 Runs are shared between experiments by their :class:`RunSpec` name, so ``all``
 trains the teacher once for the comparison, the complexity table and the KDM
-curves. A folder has a preset (``hltp experiment --preset paper``: every run under
-it) or none; a spec that names another preset than its folder's (the comparison's
-runs are always the paper's) trains in ``OUT/runs/NAME_PRESET/``. Under a preset,
-the preset sets the recipe (batch size, learning rates, schedule) and the budget
-only how much is trained (epochs, samples, at ``tiny`` the toy model sizes). A finished run is reported as done and reused, a killed one resumed,
-and a run folder made by another command is refused (never silently mixed in).
+curves. A finished run is reported as done and reused, a killed one resumed, and a
+run folder made by another command is refused (never silently mixed in).
+
+A folder has a preset (``hltp experiment --preset paper``: every run under it) or
+none; a spec that names another preset than its folder's (the comparison's runs are
+always the paper's) trains in ``OUT/runs/NAME_PRESET/``. Under a preset, the preset
+sets the recipe (batch size, learning rates, schedule) and the budget only how much is
+trained (epochs, samples, at ``tiny`` the toy model sizes).
 """
 
 from __future__ import annotations
