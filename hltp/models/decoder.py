@@ -16,7 +16,9 @@ divmod(m, n_lat)``, the ordering of :class:`hltp.models.output.Prediction`.
 
 ``DecoderConfig.kind`` picks the trajectory decoder:
 
-* ``"lstm"`` (the paper's): an LSTM fed ``[enc | code]`` at each of the T_f
+* ``"lstm"`` (the paper's, as we read "softmax activation and a MLP layer": the
+  softmax heads above, and ``Linear(D, 5)`` after the LSTM of CS-LSTM's and the authors'
+  HLTP code; docs/departures.md): an LSTM fed ``[enc | code]`` at each of the T_f
   steps, then ``Linear(D, 5)``;
 * ``"oneshot"``: every step of every mode in one pass, no recurrence
   (:mod:`hltp.models.decoder_oneshot`; ``basis`` > 0 for a low-rank temporal
