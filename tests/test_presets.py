@@ -49,8 +49,9 @@ def test_config_show_student_preset_paper_prints_the_papers_configuration(capsys
     items = [p for p in PAPER if "student" in p.kinds]
     listed = [c for c in comments if c.startswith("# model.") or c.startswith("# train.")
               or c.startswith("# objective.")]
-    assert len(listed) == len(items) == 16
-    assert sum(f"[{SILENT}]" in c for c in listed) == 5 and sum(f"[{PAPER_TEXT}]" in c for c in listed) == 11
+    assert len(listed) == len(items) == 17
+    assert sum(f"[{SILENT}]" in c for c in listed) == 5 and sum(f"[{PAPER_TEXT}]" in c for c in listed) == 12
+    assert cfg["objective"]["kdm"]["dis_traj"] == "paper"
     assert cfg["objective"]["kdm"]["log_var_lr_scale"] == 1.0
     # Without the preset the project's defaults stay: the anchor and the one-shot decoder.
     plain, _ = shown(capsys, "student")
@@ -93,6 +94,18 @@ def test_paper_nll_sums_every_mode_over_the_valid_steps():
     # The ground-truth mode's mean per step scores one mode only: 1/(M T_valid) of the paper's sum here.
     gt = losses.bivariate_nll(traj[:, 0], target, mask)
     assert gt.item() == pytest.approx(one, rel=1e-5)
+
+
+def test_paper_distillation_sums_the_trajectory_term_over_modes_and_steps():
+    from hltp.models.output import Prediction
+    from hltp.training.distill import distillation_terms
+
+    student = Prediction(traj=torch.zeros(2, 6, 4, 5), lat_prob=None, lon_prob=None)
+    teacher_traj = torch.zeros(2, 6, 4, 5)
+    teacher_traj[..., 0], teacher_traj[..., 1] = 3.0, 4.0   # 5 m from the student's means everywhere
+    teacher = Prediction(traj=teacher_traj, lat_prob=None, lon_prob=None)
+    assert distillation_terms(student, teacher)[0].item() == pytest.approx(25.0)
+    assert distillation_terms(student, teacher, "paper")[0].item() == pytest.approx(6 * 4 * 25.0)
 
 
 def test_objective_traj_nll_paper_is_the_summed_nll_of_the_full_prediction():

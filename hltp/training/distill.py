@@ -33,6 +33,7 @@ weights stay near their start and KDM degenerates to fixed weights.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 from torch import Tensor, nn
@@ -53,6 +54,9 @@ class KDMConfig:
     init_log_var: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # v_t, v_m, v_s, v_d
     log_var_bounds: tuple[float, float] = (-6.0, 6.0)
     log_var_lr_scale: float = 10.0  # the log-variances' learning rate / the model's
+    # L_dis_traj: "mean" over modes and steps, or "paper": the paper's sum_t sum_c per sample (batch
+    # mean), the same form as objective.loss.traj_nll=paper so that the shared weight w_t sees both alike.
+    dis_traj: Literal["mean", "paper"] = "mean"
     # The teacher's outputs computed once per training and validation sample and read from a
     # memory-mapped cache (hltp.training.teacher_cache); false runs the teacher on every batch (for
     # datasets whose cache, about 3 KB a sample, does not fit on the disk).
@@ -96,10 +100,17 @@ def teacher_targets(student: Prediction, teacher: Prediction) -> Prediction:
     )
 
 
-def distillation_terms(student: Prediction, teacher: Prediction) -> tuple[Tensor, Tensor]:
-    """(L_dis_traj, L_dis_man) between a student and a (detached) teacher prediction."""
+def distillation_terms(student: Prediction, teacher: Prediction,
+                       dis_traj_form: str = "mean") -> tuple[Tensor, Tensor]:
+    """(L_dis_traj, L_dis_man) between a student and a (detached) teacher prediction;
+    ``dis_traj_form`` ``"paper"`` sums the trajectory term over modes and steps per sample
+    (then the batch mean), ``"mean"`` averages it over them."""
     target = teacher_targets(student, teacher)
-    dis_traj = losses.distillation_traj_loss(student.traj, target.traj)
+    if dis_traj_form == "paper":
+        per_step = losses.distillation_traj_loss(student.traj, target.traj, reduction="none")  # (B, M, T_f)
+        dis_traj = per_step.sum(dim=(1, 2)).mean()
+    else:
+        dis_traj = losses.distillation_traj_loss(student.traj, target.traj)
     if student.lat_prob is None or target.lat_prob is None:
         return dis_traj, dis_traj.new_zeros(())
     dis_man = losses.distillation_maneuver_loss(
@@ -162,7 +173,7 @@ class KDMDistiller(Objective):
             [
                 traj_nll(pred, batch, self.loss_cfg.traj_nll),
                 maneuver_term(pred, batch, self.loss_cfg.maneuver_loss),
-                *distillation_terms(pred, teacher_pred),
+                *distillation_terms(pred, teacher_pred, self.cfg.dis_traj),
             ]
         )  # (4,) L_stu_traj, L_stu_man, L_dis_traj, L_dis_man
         terms = dict(zip(("stu_traj", "stu_man", "dis_traj", "dis_man"), parts.unbind()))

@@ -58,6 +58,9 @@ PAPER: tuple[PresetItem, ...] = (
     PresetItem("objective.loss.traj_nll=paper", _PREDICTORS, PAPER_TEXT,
                "L_traj = sum_t^T_f sum_c^C L^N(P_pred, P_gt) (Sec. Training), summed over steps and modes; "
                "the batch mean of that per-sample sum is our choice (the paper gives no batch reduction)"),
+    PresetItem("objective.kdm.dis_traj=paper", ("student",), PAPER_TEXT,
+               "L_dis = sum_t^T_f sum_c^C (L^M(P_stu, P_tea) + ...), the trajectory term summed over steps and "
+               "modes like L_traj (batch mean: our choice)"),
     PresetItem("objective.loss.maneuver_loss=mse", _PREDICTORS, PAPER_TEXT,
                "'we adopt the Mean Squared Error (MSE) loss L_man'"),
     PresetItem("objective.kdm.log_var_lr_scale=1", ("student",), PAPER_TEXT,
