@@ -37,7 +37,7 @@ def register(subparsers) -> None:
                    help=f"training samples used per epoch, 0 = all (default {d.max_train_samples})")
     add_progress_argument(p)
     add_threads_argument(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def run(args: argparse.Namespace) -> int:

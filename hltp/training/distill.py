@@ -38,6 +38,7 @@ from typing import Literal
 import torch
 from torch import Tensor, nn
 
+from hltp.config import Bounds, Rate
 from hltp import losses
 from hltp.data.batch import TrajBatch
 from hltp.models.output import Prediction
@@ -52,8 +53,8 @@ SIGMAS = ("t", "m", "s", "d")
 class KDMConfig:
     learned: bool = True  # False: fixed equal weights (the modulation ablated)
     init_log_var: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # v_t, v_m, v_s, v_d
-    log_var_bounds: tuple[float, float] = (-6.0, 6.0)
-    log_var_lr_scale: float = 10.0  # the log-variances' learning rate / the model's
+    log_var_bounds: Bounds = (-6.0, 6.0)
+    log_var_lr_scale: Rate = 10.0   # the log-variances' learning rate / the model's
     # L_dis_traj: "mean" over modes and steps, or "paper": the paper's sum_t sum_c per sample (batch
     # mean), the same form as objective.loss.traj_nll=paper so that the shared weight w_t sees both alike.
     dis_traj: Literal["mean", "paper"] = "mean"
