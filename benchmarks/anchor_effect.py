@@ -12,18 +12,22 @@ std over seeds), their difference and whether it is within the seed spread.
         --train-samples 4000 --epochs 2 --eval-samples 2000 --seeds 2 --threads 1
 
 ``OUT/comparison.md`` and ``.json`` are the experiment's files (budget, commands,
-configs, machine stamp); rerunning with the same arguments reuses every finished run.
+configs, machine stamp), ``OUT/anchor_effect.json`` the lines printed with the machine;
+rerunning with the same arguments reuses every finished run.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from hltp.experiments.budget import MeasureConfig, Budget
 from hltp.experiments.runner import Runner
 from hltp.experiments.stats import cell
 from hltp.experiments.suite import run_experiment
+from hltp.io import atomic_write_json
+from hltp.runtime.machine import format_stamp, machine_stamp
 from hltp.runtime.threads import apply_threads
 
 
@@ -51,15 +55,23 @@ def main(argv: list[str] | None = None) -> int:
     runner = Runner(args.data, args.out, budget, tuple(range(args.seeds)), with_anchor=True)
     argv = ["python", "benchmarks/anchor_effect.py", *(argv if argv is not None else sys.argv[1:])]
     [(result, files)] = run_experiment("comparison", runner, argv)
-    print(f"\nThe velocity anchor's effect, AVG RMSE (m) 1-5 s, {args.seeds} seed(s), budget {budget.name}:")
+    stamp = machine_stamp(args.threads)
+    print(f"\nThe velocity anchor's effect, AVG RMSE (m) 1-5 s, {args.seeds} seed(s), budget {budget.name}; "
+          f"Machine: {format_stamp(stamp)}.")
     rows = {r["model"]: r for r in result.rows}
+    within = {None: "one seed: no spread", True: "within the seed spread", False: "beyond the seed spread"}
+    effects = []
     for row in result.rows:
         if row["anchor_effect_avg"] is None:
             continue
         plain = rows[row["model"].removesuffix(", anchored")]
-        within = {None: "one seed: no spread", True: "within the seed spread", False: "beyond the seed spread"}
+        effects.append({"model": plain["model"], "without": plain["avg_seeds"], "with": row["avg_seeds"],
+                        "effect": row["anchor_effect_avg"], "within_seed_spread": row["anchor_effect_within_seed_spread"]})
         print(f"- {plain['model']}: without {cell(plain['avg_seeds'])}, with {cell(row['avg_seeds'])}, "
               f"anchor {row['anchor_effect_avg']:+.3f} ({within[row['anchor_effect_within_seed_spread']]})")
+    json_path = Path(args.out) / "anchor_effect.json"
+    atomic_write_json(json_path, {"command": argv, "budget": budget.name, "effects": effects, "machine": stamp})
+    files = [*files, json_path]
     print("wrote " + ", ".join(str(f) for f in files))
     return 0
 
