@@ -143,7 +143,7 @@ def test_a_preset_folder_names_its_runs_plainly_and_the_preset_sets_the_recipe(t
     assert not any(s.startswith("train.lr=") for s in sets)                  # the preset's recipe wins
     argv = train_argv(plain.train_request(specs.STUDENT, 0))
     assert "--preset" not in argv and argv[argv.index("--batch-size") + 1] == "16" and "train.lr=0.003" in argv
-    with pytest.raises(UserError, match="holds an experiment made with other options"):
+    with pytest.raises(UserError, match="holds an experiment made with other options .budget 'tiny' with no --preset"):
         Runner(data, tmp_path / "plain", BUDGETS["tiny"], (0,), preset="paper")
 
 
@@ -151,8 +151,7 @@ def test_another_budget_in_the_same_folder_is_refused(tiny, capsys):
     data, out = tiny
     experiment("comparison", tiny, capsys)
     assert main(["experiment", "comparison", "--data", str(data), "--out", str(out), "--budget", "cpu"]) == 2
-    err = capsys.readouterr().err  # io.claim_folder's line, naming the folder's settings
-    assert "holds an experiment made with other options" in err and "'name': 'tiny'" in err
+    assert "budget 'tiny' with no --preset on data" in capsys.readouterr().err
 
 
 def test_complexity_rows_cost_columns_and_cached_reports(tiny, capsys):
@@ -262,6 +261,9 @@ def test_a_killed_run_resumes_and_all_reuses_every_run(tiny, capsys, monkeypatch
     assert logs[-1].startswith("killed_probe seed 0: resuming")
     assert runner.commands[-1]["status"] == "resumed"
 
+    # The first `all` trains what no earlier test of this worker trained (under xdist the
+    # module's tests may be split between workers); the second must reuse every run.
+    assert main(["experiment", "all", "--data", str(data), "--out", str(out), *TINY]) == 0
     capsys.readouterr()
     assert main(["experiment", "all", "--data", str(data), "--out", str(out), *TINY]) == 0
     printed = capsys.readouterr().out

@@ -22,7 +22,7 @@ of the models (:data:`DEMO_MODEL_OVERRIDES`) on a seeded subset of the training
 samples (``max_train_samples``) for a few epochs, and scores a seeded subset of
 the test split (``max_eval_samples``; the reports give both counts). Its figures show the pipeline
 working, not the paper's accuracy; ``hltp experiment all --budget cpu`` trains the
-full-size models (the README's US-101 tables).
+full-size models (docs/experiments.md).
 """
 
 from __future__ import annotations

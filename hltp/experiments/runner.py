@@ -75,7 +75,10 @@ class Runner:
         settings = {"budget": asdict(self.budget), "data_hash": self.data_hash}
         if self.preset:  # absent without one, so folders written before presets still match
             settings["preset"] = self.preset
-        claim_folder(self.out, "experiment.json", settings, "an experiment")
+        claim_folder(self.out, "experiment.json", settings, "an experiment",
+                     lambda was: f"budget {was['budget']['name']!r}"
+                                 + (f" with --preset {was['preset']}" if was.get("preset") else " with no --preset")
+                                 + f" on data {was['data_hash']}")
 
     def start_experiment(self) -> None:
         self.commands, self._done = [], set()

@@ -1,13 +1,13 @@
 """The training runs the experiments share, by name (``OUT/runs/NAME/seedS``).
 
-Which switch makes which of the paper's variants (docs/departures.md): ablations A, B,
-C and E remove a component of the framework: the teacher without it and a KDM student
-distilled from that teacher (A also takes visual pooling from the student's input, E
-makes the student unimodal too); D (no FA-SNN: a GRU) and F (no KDM: the student
-trained alone, HLTP++(SM)) are students, as is F′ (not in the paper: distilled with
-fixed equal weights, KDM's learned weighting alone removed); the FA-SNN variants drop
-the student's adaptive threshold (AST) and/or Fourier feature (FT). HLTP++(h) is the
-framework on 1.5 s of history: a KDM student distilled from a teacher trained on 1.5 s.
+Which switch makes which of the paper's variants (docs/departures.md, and docs/experiments.md,
+"By hand"): ablations A, B, C and E remove a component of the framework: the teacher without
+it and a KDM student distilled from that teacher (A also takes visual pooling from the
+student's input, E makes the student unimodal too); D (no FA-SNN: a GRU) and F (no KDM: the
+student trained alone, HLTP++(SM)) are students, as is F′ (not in the paper: distilled with
+fixed equal weights, KDM's learned weighting alone removed); the FA-SNN variants drop the
+student's adaptive threshold (AST) and/or Fourier feature (FT). HLTP++(h) is the framework
+on 1.5 s of history: a KDM student distilled from a teacher trained on 1.5 s.
 
 >>> paper(STUDENT).teacher.preset, anchored(STUDENT).name, anchored(STUDENT).teacher.name
 ('paper', 'student_anchor', 'teacher_anchor')
