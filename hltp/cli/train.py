@@ -41,6 +41,12 @@ def register(subparsers) -> None:
     p.add_argument("--precision", choices=list(PRECISIONS),
                    help="fp32 (default) or bf16: forwards under autocast; faster on GPUs and "
                         "on CPUs with bf16 matrix units (AMX)")
+    p.add_argument("--init", metavar="RUN",
+                   help="start from the model weights of RUN, a run of the same kind (e.g. "
+                        "pretrained on simulated traffic, then fine-tuned here); recorded in the config")
+    p.add_argument("--freeze", metavar="MODULES",
+                   help="with --init: comma-separated model modules to keep at RUN's weights "
+                        "(e.g. 'encoder'; 'hltp params' lists a model's modules)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
@@ -58,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
         progress=args.progress,
-        threads=args.threads, precision=args.precision,
+        threads=args.threads, precision=args.precision, init=args.init,
+        freeze=tuple(m.strip() for m in (args.freeze or "").split(",") if m.strip()),
     ))
     if history and os.environ.get("RANK", "0") == "0":
         last = history[-1]

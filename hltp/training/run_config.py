@@ -72,6 +72,7 @@ class TrainConfig:
     # DDP: CS-LSTM's MSE pre-training epochs leave the maneuver heads without gradients, so
     # unused-parameter detection is on by default (one graph walk per step, cheap at these sizes).
     find_unused_parameters: bool = True
+    mirror: bool = False           # mirror each training sample left/right with p = 1/2 (hltp.data.mirror)
 
 
 def _read_toml(path: str | Path) -> dict[str, Any]:
@@ -122,16 +123,19 @@ class RunConfig:
     objective: dict[str, Any] = field(default_factory=dict)  # to_dict of the objective config
     data: dict[str, Any] = field(default_factory=dict)     # dir, hash, hist_steps, fut_steps
     teacher: dict[str, Any] = field(default_factory=dict)  # {"run": frozen teacher} or {"alone": True}
+    init: dict[str, Any] = field(default_factory=dict)     # --init: {"run": RUN, "freeze": [...], ...}
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "train": to_dict(self.train), "model": self.model,
-                "objective": self.objective, "data": self.data, "teacher": self.teacher}
+                "objective": self.objective, "data": self.data, "teacher": self.teacher,
+                "init": self.init}
 
     def to_toml(self) -> str:
         """The ``[train]``, ``[model]`` and ``[objective]`` tables as ``--config`` reads them
         (``RUN/config.toml``); kind, data and teacher, which are flags, as comments."""
         notes = [f"# hltp train {self.kind}: the resolved config of this run; pass it as --config",
-                 f"# data: {self.data or '-'}", f"# teacher: {self.teacher or '-'}", ""]
+                 f"# data: {self.data or '-'}", f"# teacher: {self.teacher or '-'}",
+                 f"# init: {self.init or '-'}", ""]
         return "\n".join(notes) + to_toml({"train": to_dict(self.train), "model": self.model,
                                             "objective": self.objective})
 
@@ -142,7 +146,7 @@ class RunConfig:
         rename, :data:`hltp.config.RENAMED_KEYS`)."""
         return RunConfig(kind=d["kind"], train=from_dict(TrainConfig, d["train"]), model=d["model"],
                          objective=d.get("objective", {}), data=renamed_keys(d.get("data", {})),
-                         teacher=d.get("teacher", {}))
+                         teacher=d.get("teacher", {}), init=d.get("init", {}))
 
 
 def model_lengths(model_cfg: Any) -> tuple[int | None, int]:

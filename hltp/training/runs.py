@@ -66,6 +66,8 @@ class TrainRequest:
     progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
     threads: int | None = None  # torch threads (hltp.runtime.threads.apply_threads); None: as they are
     precision: str | None = None  # fp32 or bf16 (hltp.runtime.precision)
+    init: str | None = None  # --init RUN: start from that run's model weights (fine-tuning)
+    freeze: tuple[str, ...] = ()  # --freeze: model submodules kept at their --init weights
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -121,6 +123,33 @@ def _taught_splits(objective: nn.Module, teacher: _Teacher | None, objective_cfg
     return taught[0], (taught[1] if len(taught) > 1 else val_set)
 
 
+def _init_checkpoint(req: TrainRequest, cfg: RunConfig, out: Path) -> dict[str, Any] | None:
+    """The ``--init`` run's checkpoint (same kind), recorded in ``cfg.init``; None without one."""
+    if not req.init:
+        if req.freeze:
+            raise UserError("--freeze keeps modules at the weights of --init RUN; give --init")
+        return None
+    init = ck.load_checkpoint(req.init, expected_kind=req.kind, role="--init")
+    source = init["config"]
+    cfg.init = {"run": run_relative(req.init, out), "data_hash": source.get("data", {}).get("hash"),
+                "epochs": init["epoch"], "global_step": init["global_step"],
+                "init": source.get("init", {}), "freeze": list(req.freeze)}
+    return init
+
+
+def freeze_modules(model: nn.Module, names) -> None:
+    """``requires_grad = False`` on the named submodules (``encoder``, ``decoder.lstm``, ...),
+    so the optimizer never sees them (every objective builds its groups from trainable ones)."""
+    for name in names:
+        try:
+            module = model.get_submodule(name)
+        except AttributeError:
+            known = ", ".join(n for n, _ in model.named_children())
+            raise UserError(f"--freeze {name}: the model has no module {name!r}; its modules: "
+                            f"{known}") from None
+        module.requires_grad_(False)
+
+
 def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv | None = None):
     """``(Trainer, env)`` ready to ``fit()``; validates every input before writing anything.
 
@@ -132,7 +161,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         raise UserError(f"unknown model kind {req.kind!r}; known: {', '.join(registry.MODEL_KINDS)}")
     out = Path(req.out)
     _check_out_dir(out, req.resume)
-    resume_ckpt = None
+    resume_ckpt = init_ckpt = None
     if req.resume:
         resume_ckpt = ck.load_checkpoint(out, expected_kind=req.kind, role="--resume")
         cfg = RunConfig.from_dict(resume_ckpt["config"])
@@ -161,6 +190,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
             teacher_entry = {"alone": True} if alone else {}
         cfg = RunConfig(kind=req.kind, train=train_cfg, model=to_dict(model_cfg),
                         objective=to_dict(objective_cfg), teacher=teacher_entry)
+        init_ckpt = _init_checkpoint(req, cfg, out)
 
     data = data if data is not None else open_data(req.data)
     manifest = data.manifest
@@ -183,6 +213,9 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     env = env or init_distributed(cfg.train.device)
     ck.seed_everything(cfg.train.seed)  # identical initial weights on every rank
     model = registry.build_model(req.kind, model_cfg)
+    if init_ckpt is not None:
+        ck.load_state(model, init_ckpt["model"], "--init", ck.checkpoint_path(req.init))
+    freeze_modules(model, cfg.init.get("freeze", ()))
     objective, teacher = _build_objective(
         registry, req.kind, objective_cfg, model, teacher_run, alone,
         lambda tcfg: check_data_fits(manifest, tcfg, f"--teacher {teacher_run}"))

@@ -2,8 +2,9 @@
 
 The KDM teacher is frozen and in eval mode (no dropout, batch norm on its
 running statistics) and every training batch is a pure function of its sample
-indices (``SampleSet.batch``; training applies no random transforms), so the
-teacher's output for a sample is the same every epoch. This module computes it
+indices (``SampleSet.batch``; the one random transform, ``train.mirror``, mirrors
+the cached rows with their batch: :mod:`hltp.data.mirror`), so the teacher's output
+for a sample is the same every epoch. This module computes it
 once per sample of a split, stores it as memory-mapped ``.npy`` arrays and
 serves it with the batch: :class:`TaughtSamples` wraps a split so that
 ``batch(idx)`` returns a :class:`TaughtBatch`, a ``TrajBatch`` that also

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 from hltp.training import checkpoint as ck
 from hltp.data.loader import EpochBatches, iter_batches, subsample
+from hltp.data.mirror import random_mirror
 from hltp.runtime.distributed import DistEnv
 from hltp.errors import UserError
 from hltp.io import atomic_write_json, atomic_write_text, csv_text
@@ -166,6 +167,8 @@ class Trainer:
         self.objective.train()
         t0, seen = time.perf_counter(), 0
         for batch in batches.iterate(self.step_in_epoch):
+            if tc.mirror:
+                batch = random_mirror(batch, tc.seed, self.epoch, self.step_in_epoch, env.rank)
             batch = batch.to(env.device)
             with autocast(env.device, tc.precision):
                 out = self.ddp(batch)

@@ -1,0 +1,196 @@
+"""Fit the simulator's driver and demand parameters to a real recording (``hltp simulate --like``).
+
+A few parameters (:data:`PARAMETERS`), each with a strong effect on one group of
+statistics (:mod:`hltp.data.simulate.statistics`), are fitted by a small
+deterministic coordinate search: starting from a guess read off the real data
+(the desired speed from its fast quantile), each parameter in turn tries a few
+multiples of its current value on a short simulation with a fixed seed and
+keeps the best; a second round tries finer steps. The objective is
+:func:`calibration_loss`: every statistic's error in units of its tolerance
+(:data:`TOLERANCES`), squared, weighted and summed. Same data, config and
+``CalibrationConfig`` give the same fit.
+
+>>> real = {"speed_q": [10.0] * 5, "cv_rmse": [1.0] * 5, "lc_per_veh_km": 1.0}
+>>> sim = {"speed_q": [11.0] * 5, "cv_rmse": [1.0] * 5, "lc_per_veh_km": 1.2}
+>>> [(r["statistic"], round(r["error"], 3), r["ok"]) for r in compare(sim, real)]
+[('speed_q', 0.1, True), ('cv_rmse', 0.0, True), ('lc_per_veh_km', 0.2, True)]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from hltp.config import resolve
+from hltp.data.simulate.config import DriverPopulation, SimulationConfig
+from hltp.data.simulate.statistics import TrackArrays, traffic_statistics
+from hltp.data.simulate.traffic import SimulationResult, simulate
+
+_DEFAULT_DRIVERS = DriverPopulation()
+
+
+@dataclass
+class CalibrationConfig:
+    """How ``hltp simulate --like`` searches (``--set calibration.KEY=VALUE``)."""
+
+    minutes: float = 3.0          # simulated per evaluation: short, the search runs dozens
+    seed: int = 11                # one fixed seed for every evaluation: a deterministic search
+    rounds: int = 2               # coarse steps, then fine ones
+    coarse: tuple[float, ...] = (0.5, 0.75, 1.35, 1.8)   # multiples tried in round 1
+    fine: tuple[float, ...] = (0.88, 1.13)               # in later rounds
+    # The time headway is reported but not fitted by default: a real excerpt that keeps
+    # only some vehicles of each frame (as the US-101 one does) measures the gap to the
+    # next *recorded* vehicle, longer than the true one.
+    fit_headway: bool = False
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    kind: str      # "rel": |sim / real - 1|, "abs": |sim - real|
+    value: float
+    weight: float = 1.0
+
+
+# What "matches" means, per statistic (every element of a list statistic separately).
+TOLERANCES = {
+    "cv_rmse": Tolerance("rel", 0.10, 2.0),
+    "speed_q": Tolerance("rel", 0.10),
+    "lc_per_veh_km": Tolerance("rel", 0.20),
+    "lc_left_share": Tolerance("abs", 0.10),
+    "brake_share": Tolerance("abs", 0.04),
+    "acc_spread": Tolerance("rel", 0.25),
+    "headway_q": Tolerance("rel", 0.25),
+}
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A fitted quantity and the config table it sets (nested, as ``--config`` reads it)."""
+
+    name: str
+    default: float
+    table: Callable[[float], dict[str, Any]]
+    low: float
+    high: float
+
+
+def _speed_table(kmh: float) -> dict[str, Any]:
+    # Cars and trucks keep the default population's proportions of mean and spread.
+    f = kmh / _DEFAULT_DRIVERS.car_speed_kmh[0]
+    return {"drivers": {"car_speed_kmh": [round(v * f, 3) for v in _DEFAULT_DRIVERS.car_speed_kmh],
+                        "truck_speed_kmh": [round(v * f, 3) for v in _DEFAULT_DRIVERS.truck_speed_kmh]}}
+
+
+def _gap_table(seconds: float) -> dict[str, Any]:
+    lo, hi = _DEFAULT_DRIVERS.car_time_gap_s
+    half = (hi - lo) / 2
+    return {"drivers": {"car_time_gap_s": [round(max(seconds - half, 0.2), 4), round(seconds + half, 4)]}}
+
+
+def _scalar(key: str) -> Callable[[float], dict[str, Any]]:
+    return lambda value: {key: round(float(value), 5)}
+
+
+_D = SimulationConfig()
+PARAMETERS = (
+    Parameter("desired_speed_kmh", _DEFAULT_DRIVERS.car_speed_kmh[0], _speed_table, 20.0, 160.0),
+    Parameter("inflow_veh_h_lane", _D.inflow_veh_h_lane, _scalar("inflow_veh_h_lane"), 200.0, 2600.0),
+    Parameter("time_gap_s", float(np.mean(_DEFAULT_DRIVERS.car_time_gap_s)), _gap_table, 0.6, 3.0),
+    Parameter("decision_interval_s", _D.decision_interval_s, _scalar("decision_interval_s"), 0.1, 20.0),
+    Parameter("keep_right_bias", _D.keep_right_bias, _scalar("keep_right_bias"), 0.005, 2.0),
+    Parameter("noise_ft", _D.noise_ft, _scalar("noise_ft"), 0.0, 2.0),
+)
+
+
+def fitted_table(values: dict[str, float]) -> dict[str, Any]:
+    """The nested config table of parameter values (what the fitted TOML holds)."""
+    out: dict[str, Any] = {}
+    for p in PARAMETERS:
+        for key, value in p.table(values[p.name]).items():
+            if isinstance(value, dict):
+                out.setdefault(key, {}).update(value)
+            else:
+                out[key] = value
+    return out
+
+
+def result_tracks(result: SimulationResult) -> TrackArrays:
+    """A simulation's rows as measured (noise added), sorted by (vehicle, frame)."""
+    order = np.lexsort((result.frame, result.vid))
+    return TrackArrays(vehicle=result.vid[order], frame=result.frame[order],
+                       x=result.x[order] + result.noise[order, 0],
+                       y=result.y[order] + result.noise[order, 1])
+
+
+def compare(sim: dict[str, Any], real: dict[str, Any], fit_headway: bool = True) -> list[dict[str, Any]]:
+    """One row per statistic of ``real`` with a tolerance: values, worst error, pass or fail."""
+    rows = []
+    for name, tol in TOLERANCES.items():
+        if name not in real:
+            continue
+        r, s = np.atleast_1d(np.asarray(real[name], float)), np.atleast_1d(np.asarray(sim[name], float))
+        err = np.abs(s / r - 1) if tol.kind == "rel" else np.abs(s - r)
+        err = np.where(np.isfinite(err), err, 10 * tol.value)  # a statistic the run lacks fails
+        rows.append({"statistic": name, "sim": s.tolist(), "real": r.tolist(), "errors": err.tolist(),
+                     "error": float(err.max()), "tolerance": tol.value, "kind": tol.kind,
+                     "weight": tol.weight if (fit_headway or name != "headway_q") else 0.0,
+                     "ok": bool(err.max() <= tol.value)})
+    return rows
+
+
+def calibration_loss(rows: list[dict[str, Any]]) -> float:
+    """Sum over statistics of ``weight * mean((error / tolerance)^2)``."""
+    return float(sum(r["weight"] * np.mean((np.asarray(r["errors"]) / r["tolerance"]) ** 2)
+                     for r in rows))
+
+
+def initial_values(real: dict[str, Any]) -> dict[str, float]:
+    """The search's starting point: defaults, the desired speed from the real 95 % speed."""
+    values = {p.name: p.default for p in PARAMETERS}
+    values["desired_speed_kmh"] = float(np.clip(real["speed_q"][-1] * 3.6 * 1.1, 20, 160))
+    return values
+
+
+def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
+        progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+    """Coordinate search of :data:`PARAMETERS`; returns values, table, loss and the trail.
+
+    ``base`` gives everything not fitted (lanes, ramp, ...); each evaluation simulates
+    ``cc.minutes`` with seed ``cc.seed``. ``progress(1)`` is called per evaluation.
+    """
+    def evaluate(values: dict[str, float]) -> tuple[float, dict[str, Any]]:
+        cfg = resolve(dataclasses.replace(base, minutes=cc.minutes, seed=cc.seed),
+                      table=fitted_table(values))
+        stats = traffic_statistics(result_tracks(simulate(cfg)))
+        loss = calibration_loss(compare(stats, real, cc.fit_headway))
+        if progress is not None:
+            progress(1)
+        return loss, stats
+
+    values = initial_values(real)
+    best, stats = evaluate(values)
+    trail = [{"values": dict(values), "loss": best}]
+    for rnd in range(cc.rounds):
+        for p in PARAMETERS:
+            for factor in (cc.coarse if rnd == 0 else cc.fine):
+                trial = dict(values)
+                start = values[p.name] if values[p.name] > 0 else 0.05  # let a zero grow
+                trial[p.name] = float(np.clip(start * factor, p.low, p.high))
+                if trial[p.name] == values[p.name]:  # at a bound already
+                    if progress is not None:
+                        progress(1)
+                    continue
+                loss, trial_stats = evaluate(trial)
+                trail.append({"values": dict(trial), "loss": loss})
+                if loss < best:
+                    best, values, stats = loss, trial, trial_stats
+    return {"values": values, "table": fitted_table(values), "loss": best, "stats": stats,
+            "trail": trail}
+
+
+def evaluations(cc: CalibrationConfig) -> int:
+    """Upper bound of the simulations :func:`fit` runs (for its progress bar)."""
+    return 1 + len(PARAMETERS) * (len(cc.coarse) + (cc.rounds - 1) * len(cc.fine))
