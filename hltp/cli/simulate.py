@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from hltp.config import read_toml, resolve
+from hltp.config import read_toml, resolve, to_dict
 from hltp.data.simulate.config import SimulationConfig
+from hltp.data.simulate.presets import PRESETS
 from hltp.runtime.threads import add_threads_argument
 
 # The simulator and its writer (torch, through hltp.data.schema) are imported inside run(),
@@ -33,11 +34,19 @@ def register(subparsers) -> None:
     p.add_argument("--name", help="file name part: trajectories-NAME.txt (default sim-seed<S>)")
     p.add_argument("--ramp", action=argparse.BooleanOptionalAction, default=None,
                    help="include the on-ramp acceleration lane (default: yes)")
+    p.add_argument("--preset", choices=sorted(PRESETS),
+                   help="a calibrated scenario (us101: fitted to the NGSIM US-101 excerpt); "
+                        "under --config, --set and the flags")
+    p.add_argument("--like", metavar="DIR",
+                   help="first fit the driver and demand parameters to DIR, a prepared real "
+                        "dataset ('hltp prepare --out'), then simulate with them; writes "
+                        "calibrated.toml (a --config), calibration.md/.json/.png beside the recording")
     p.add_argument("--config", metavar="FILE.toml",
                    help="SimulationConfig values (keys as in the .summary.json 'config')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config value, e.g. --set drivers.truck_fraction=0.1 "
-                        "(repeatable; over --config, under the flags above)")
+                        "(repeatable; over --config, under the flags above); calibration.KEY=VALUE "
+                        "sets the --like search (minutes, seed, rounds, fit_headway)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show a progress bar")
     add_threads_argument(p)
@@ -46,11 +55,17 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hltp.data.simulate.output import simulate_to_folder
+    from hltp.data.simulate.presets import preset_table
 
-    cfg = resolve(SimulationConfig(), table=read_toml(args.config) if args.config else None, overrides=args.set,
+    sim_sets = [s for s in args.set if not s.strip().startswith("calibration.")]
+    base = resolve(SimulationConfig(), table=preset_table(args.preset) if args.preset else None)
+    cfg = resolve(base, table=read_toml(args.config) if args.config else None, overrides=sim_sets,
                   flags={k: getattr(args, k) for k in ("minutes", "lanes", "seed", "name", "ramp")})
     start = time.perf_counter()
-    path, summary_path, summary = simulate_to_folder(cfg, args.out, progress=args.progress)
+    if args.like:
+        path, summary_path, summary = _calibrated(args, cfg)
+    else:
+        path, summary_path, summary = simulate_to_folder(cfg, args.out, progress=args.progress)
     seconds = time.perf_counter() - start
     bands = ", ".join(f"{k}: {v:,}" for k, v in summary["speed_band_rows_kmh"].items())
     changes = summary["lane_changes"]
@@ -61,3 +76,49 @@ def run(args: argparse.Namespace) -> int:
     print(f"  frames with a full 3 s history and 5 s future: {summary['full_window_frames']:,}")
     print(f"wrote {summary_path}")
     return 0
+
+
+def _calibrated(args: argparse.Namespace, cfg: SimulationConfig):
+    """``--like``: fit, write the calibration files, simulate the recording with the fit."""
+    from pathlib import Path
+
+    from hltp.data.cache import check_output_folder, make_folder
+    from hltp.data.simulate import calibrate as cal
+    from hltp.data.simulate.output import write_simulation
+    from hltp.data.simulate.statistics import prepared_tracks, traffic_statistics
+    from hltp.data.simulate.traffic import simulate
+    from hltp.io import atomic_write_json, atomic_write_text
+    from hltp.plots.calibration import plot_calibration
+    from hltp.runtime.progress import progress as progress_bar
+
+    out = Path(args.out)
+    check_output_folder(out)
+    cc = resolve(cal.CalibrationConfig(), overrides=[s.strip()[len("calibration."):] for s in args.set
+                                                     if s.strip().startswith("calibration.")],
+                 prefix="calibration.")
+    real = traffic_statistics(prepared_tracks(args.like))
+    with progress_bar(total=cal.evaluations(cc), desc="calibrate", unit="sim",
+                      enabled=args.progress) as bar:
+        found = cal.fit(real, cfg, cc, bar.update)
+    cfg = resolve(cfg, table=found["table"])
+    make_folder(out)
+    result = simulate(cfg)
+    written = write_simulation(result, out)
+    rows = cal.compare(traffic_statistics(cal.result_tracks(result)), real, cc.fit_headway)
+    passed = sum(r["ok"] for r in rows if r["weight"])
+    fitted = sum(1 for r in rows if r["weight"])
+    title = (f"{cfg.minutes:g} simulated min (seed {cfg.seed}) against {args.like}: "
+             f"{passed} of {fitted} fitted statistics within tolerance")
+    atomic_write_text(out / "calibrated.toml",
+                      f"# hltp simulate --like {args.like}: fitted parameters (loss {found['loss']:.3f}); "
+                      "pass as --config\n" + cal.table_toml(found["table"]))
+    atomic_write_text(out / "calibration.md", f"# Calibration\n\n{title}.\n\n"
+                      + cal.comparison_markdown(rows) + "\n")
+    atomic_write_json(out / "calibration.json", {
+        "like": str(Path(args.like).resolve()), "calibration": to_dict(cc), "fitted": found["table"],
+        "values": found["values"], "loss": found["loss"], "statistics": rows, "search": found["trail"],
+        "recording": {"minutes": cfg.minutes, "seed": cfg.seed}})
+    plot_calibration(rows, out / "calibration.png", title=title)
+    print(cal.comparison_markdown(rows))
+    print(f"wrote {out / 'calibrated.toml'}, calibration.md, calibration.json, calibration.png: {title}")
+    return written

@@ -41,6 +41,8 @@ class RunSpec:
     overrides: tuple[str, ...] = ()  # --set items beyond the budget's
     teacher: "RunSpec | None" = None  # a distilled student's teacher run
     alone: bool = False             # a student trained without a teacher (--no-teacher)
+    data: str | None = None         # trained on this prepared folder instead of the runner's
+    init: "RunSpec | None" = None   # fine-tuned from this run's weights (--init)
 
 
 @dataclass
@@ -84,12 +86,15 @@ class Runner:
     def train_command(self, spec: RunSpec, seed: int) -> list[str]:
         """The exact ``hltp train`` argv of ``spec`` at ``seed`` under this budget."""
         b = self.budget
-        argv = ["hltp", "train", spec.kind, "--data", str(self.data), "--out", str(self.run_dir(spec, seed)),
+        argv = ["hltp", "train", spec.kind, "--data", spec.data or str(self.data),
+                "--out", str(self.run_dir(spec, seed)),
                 "--epochs", str(b.epochs), "--batch-size", str(b.batch_size), "--seed", str(seed)]
         if spec.teacher is not None:
             argv += ["--teacher", str(self.run_dir(spec.teacher, seed))]
         if spec.alone:
             argv.append("--no-teacher")
+        if spec.init is not None:
+            argv += ["--init", str(self.run_dir(spec.init, seed))]
         if self.config_file:
             argv += ["--config", self.config_file]
         if self.device:
@@ -104,6 +109,7 @@ class Runner:
         if (spec.name, seed) in self._done:
             return run
         teacher = self.train(spec.teacher, seed) if spec.teacher is not None else None
+        init = self.train(spec.init, seed) if spec.init is not None else None
         argv = self.train_command(spec, seed)
         record = run / "experiment_run.json"
         if record.exists() and json.loads(record.read_text())["command"] != argv:
@@ -117,11 +123,11 @@ class Runner:
             run.mkdir(parents=True, exist_ok=True)
             atomic_write_json(record, {"command": argv})
             sets = argv[argv.index("--set"):][1::2]
-            train(TrainRequest(kind=spec.kind, data=str(self.data), out=str(run),
+            train(TrainRequest(kind=spec.kind, data=spec.data or str(self.data), out=str(run),
                                teacher=str(teacher) if teacher else None, alone=spec.alone,
                                config_file=self.config_file, overrides=sets, epochs=self.budget.epochs,
                                batch_size=self.budget.batch_size, seed=seed, device=self.device,
-                               resume=status == "resumed"))
+                               resume=status == "resumed", init=str(init) if init else None))
         self.commands.append({"run": spec.name, "seed": seed, "status": status, "command": shlex.join(argv),
                               "config": json.loads((run / ck.CONFIG_NAME).read_text())})
         self._done.add((spec.name, seed))

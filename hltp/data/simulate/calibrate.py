@@ -68,40 +68,53 @@ TOLERANCES = {
 
 @dataclass(frozen=True)
 class Parameter:
-    """A fitted quantity and the config table it sets (nested, as ``--config`` reads it)."""
+    """A fitted quantity; ``table(values)`` is the config table it sets from all fitted values
+    (nested, as ``--config`` reads it)."""
 
     name: str
     default: float
-    table: Callable[[float], dict[str, Any]]
+    table: Callable[[dict[str, float]], dict[str, Any]]
     low: float
     high: float
 
 
-def _speed_table(kmh: float) -> dict[str, Any]:
-    # Cars and trucks keep the default population's proportions of mean and spread.
-    f = kmh / _DEFAULT_DRIVERS.car_speed_kmh[0]
-    return {"drivers": {"car_speed_kmh": [round(v * f, 3) for v in _DEFAULT_DRIVERS.car_speed_kmh],
-                        "truck_speed_kmh": [round(v * f, 3) for v in _DEFAULT_DRIVERS.truck_speed_kmh]}}
+def _speed_table(values: dict[str, float]) -> dict[str, Any]:
+    # Trucks keep the default population's proportions to the cars' mean and spread.
+    mean, spread = values["desired_speed_kmh"], values["speed_spread"]
+    car, truck = _DEFAULT_DRIVERS.car_speed_kmh, _DEFAULT_DRIVERS.truck_speed_kmh
+    f, g = mean / car[0], spread / (car[1] / car[0])
+    return {"drivers": {"car_speed_kmh": [round(mean, 3), round(mean * spread, 3)],
+                        "truck_speed_kmh": [round(truck[0] * f, 3), round(truck[1] * f * g, 3)]}}
 
 
-def _gap_table(seconds: float) -> dict[str, Any]:
+def _gap_table(values: dict[str, float]) -> dict[str, Any]:
     lo, hi = _DEFAULT_DRIVERS.car_time_gap_s
-    half = (hi - lo) / 2
+    half, seconds = (hi - lo) / 2, values["time_gap_s"]
     return {"drivers": {"car_time_gap_s": [round(max(seconds - half, 0.2), 4), round(seconds + half, 4)]}}
 
 
-def _scalar(key: str) -> Callable[[float], dict[str, Any]]:
-    return lambda value: {key: round(float(value), 5)}
+def _acceleration_table(values: dict[str, float]) -> dict[str, Any]:
+    f, d = values["acceleration_scale"], _DEFAULT_DRIVERS
+    return {"drivers": {"car_max_acc": [round(v * f, 4) for v in d.car_max_acc],
+                        "comfortable_decel": [round(v * f, 4) for v in d.comfortable_decel]}}
+
+
+def _scalar(key: str) -> Callable[[dict[str, float]], dict[str, Any]]:
+    return lambda values: {key: round(float(values[key]), 5)}
 
 
 _D = SimulationConfig()
-PARAMETERS = (
+PARAMETERS = (  # in the order the search visits them
     Parameter("desired_speed_kmh", _DEFAULT_DRIVERS.car_speed_kmh[0], _speed_table, 20.0, 160.0),
+    Parameter("speed_spread", _DEFAULT_DRIVERS.car_speed_kmh[1] / _DEFAULT_DRIVERS.car_speed_kmh[0],
+              _speed_table, 0.02, 0.45),
     Parameter("inflow_veh_h_lane", _D.inflow_veh_h_lane, _scalar("inflow_veh_h_lane"), 200.0, 2600.0),
     Parameter("time_gap_s", float(np.mean(_DEFAULT_DRIVERS.car_time_gap_s)), _gap_table, 0.6, 3.0),
+    Parameter("acceleration_scale", 1.0, _acceleration_table, 0.3, 4.0),
     Parameter("decision_interval_s", _D.decision_interval_s, _scalar("decision_interval_s"), 0.1, 20.0),
     Parameter("keep_right_bias", _D.keep_right_bias, _scalar("keep_right_bias"), 0.005, 2.0),
-    Parameter("noise_ft", _D.noise_ft, _scalar("noise_ft"), 0.0, 2.0),
+    Parameter("noise_ft", _D.noise_ft, _scalar("noise_ft"), 0.0, 3.0),
+    Parameter("noise_tau_s", _D.noise_tau_s, _scalar("noise_tau_s"), 0.1, 10.0),
 )
 
 
@@ -109,7 +122,7 @@ def fitted_table(values: dict[str, float]) -> dict[str, Any]:
     """The nested config table of parameter values (what the fitted TOML holds)."""
     out: dict[str, Any] = {}
     for p in PARAMETERS:
-        for key, value in p.table(values[p.name]).items():
+        for key, value in p.table(values).items():
             if isinstance(value, dict):
                 out.setdefault(key, {}).update(value)
             else:
@@ -194,3 +207,39 @@ def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
 def evaluations(cc: CalibrationConfig) -> int:
     """Upper bound of the simulations :func:`fit` runs (for its progress bar)."""
     return 1 + len(PARAMETERS) * (len(cc.coarse) + (cc.rounds - 1) * len(cc.fine))
+
+
+LABELS = {  # statistic -> (row label, element labels)
+    "cv_rmse": ("CV RMSE (m) at", ["1 s", "2 s", "3 s", "4 s", "5 s"]),
+    "speed_q": ("speed (m/s), quantile", ["5 %", "25 %", "50 %", "75 %", "95 %"]),
+    "lc_per_veh_km": ("lane changes per vehicle-km", [""]),
+    "lc_left_share": ("share of lane changes to the left", [""]),
+    "brake_share": ("share of samples labelled brake", [""]),
+    "acc_spread": ("acceleration 5-95 % range (m/s²)", [""]),
+    "headway_q": ("time headway (s), quantile", ["25 %", "50 %", "75 %"]),
+}
+
+
+def comparison_markdown(rows: list[dict[str, Any]]) -> str:
+    """The side-by-side table of :func:`compare`'s rows, one line per element."""
+    lines = ["| statistic | real | simulated | error | tolerance | within |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        label, parts = LABELS[r["statistic"]]
+        for part, real, sim, err in zip(parts, r["real"], r["sim"], r["errors"]):
+            tol = f"{r['tolerance']:.0%}" if r["kind"] == "rel" else f"± {r['tolerance']:g}"
+            shown = f"{err:.1%}" if r["kind"] == "rel" else f"{err:.3f}"
+            fitted = "" if r["weight"] else " (not fitted)"
+            lines.append(f"| {label} {part}".rstrip() + f" | {real:.3f} | {sim:.3f} | {shown} | {tol}{fitted} | "
+                         f"{'yes' if err <= r['tolerance'] else 'no'} |")
+    return "\n".join(lines)
+
+
+def table_toml(table: dict[str, Any]) -> str:
+    """``table`` (scalars, then sub-tables) as TOML text that ``hltp simulate --config`` reads."""
+    import json
+
+    lines = [f"{k} = {json.dumps(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    for name, sub in table.items():
+        if isinstance(sub, dict):
+            lines += ["", f"[{name}]"] + [f"{k} = {json.dumps(v)}" for k, v in sub.items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,127 @@
+"""Calibration statistics on hand-countable tracks, parity with the README's CV figures on the
+real excerpt, the search's determinism, and ``hltp simulate --like`` / ``--preset`` end to end."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hltp.cli import main
+from hltp.data.simulate import calibrate as cal
+from hltp.data.simulate.config import SimulationConfig
+from hltp.data.simulate.presets import PRESETS, preset_config
+from hltp.data.simulate.statistics import (TrackArrays, cv_rmse, lane_changes, prepared_tracks,
+                                           time_headways, traffic_statistics)
+from hltp.data.samples import SampleConfig, sample_rows
+from hltp.errors import UserError
+
+EXCERPT = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101-excerpt" / "vehicles"
+if not EXCERPT.is_dir():
+    EXCERPT = Path("/work/shared/data/ngsim-us101-excerpt/vehicles")
+
+
+def one_vehicle(x, y, vehicle=1) -> TrackArrays:
+    n = len(y)
+    return TrackArrays(vehicle=np.full(n, vehicle), frame=np.arange(n), x=np.asarray(x, float),
+                       y=np.asarray(y, float), lane_width=3.7)
+
+
+def test_lane_changes_count_settled_lanes_only():
+    # lane 1 centre 1.85 m, lane 2 centre 5.55 m; 3.6-3.8 m is noise on the lane line.
+    x = [1.85] * 5 + [3.6, 3.8, 3.6, 3.8] + [5.55] * 5 + [3.0, 1.85]
+    assert lane_changes(one_vehicle(x, np.arange(len(x)))) == (1, 1)
+    assert lane_changes(one_vehicle([1.85, 3.6, 3.8, 3.6, 1.85], np.arange(5))) == (0, 0)
+
+
+def test_time_headway_by_hand():
+    # Two vehicles in lane 1 in frames 0-1: the leader 20 m ahead of a 10 m/s follower.
+    t = TrackArrays(vehicle=np.array([1, 1, 2, 2]), frame=np.array([0, 1, 0, 1]),
+                    x=np.full(4, 1.0), y=np.array([20.0, 21.0, 0.0, 1.0]), lane_width=3.7)
+    np.testing.assert_allclose(sorted(time_headways(t, np.full(4, 10.0))), [2.0, 2.0])
+
+
+def test_cv_rmse_of_constant_acceleration_by_hand():
+    # y = a t^2 / 2 at 10 Hz, a = 1 m/s^2: CV's velocity from t - 0.2 s and t lags by a * 0.1 s,
+    # so at horizon h the error is a h^2 / 2 + 0.1 a h: 0.6 m at 1 s, 3.0 m at 2 s.
+    t_s = np.arange(0, 12, 0.1)
+    track = one_vehicle(np.full(len(t_s), 1.85), 0.5 * t_s**2)
+    rows, _ = sample_rows(*track.bounds(), SampleConfig())
+    np.testing.assert_allclose(cv_rmse(track, rows, SampleConfig()),
+                               [0.5 * h * h + 0.1 * h for h in (1, 2, 3, 4, 5)], rtol=1e-9)
+
+
+@pytest.mark.skipif(not EXCERPT.is_dir(), reason="needs ../shared/data (the real US-101 excerpt)")
+def test_real_excerpt_statistics_match_the_readme(tmp_path):
+    assert main(["prepare", "--format", "csv", "--input", str(EXCERPT), "--columns",
+                 "id=Vehicle_ID,time=Global_Time,x=local_x(m),y=local_y(m)", "--units", "m",
+                 "--time-unit", "ms", "--lane-width", "3.7", "--out", str(tmp_path / "us101"),
+                 "--no-progress"]) == 0
+    stats = traffic_statistics(prepared_tracks(tmp_path / "us101"))
+    # The shared data's README: CV from the last two 5 Hz history points, 124,472 samples.
+    assert stats["samples"] == 124_472
+    np.testing.assert_allclose(stats["cv_rmse"], [0.750, 1.887, 3.398, 5.283, 7.501], atol=6e-4)
+    np.testing.assert_allclose(stats["speed_q"][2], 12.14, atol=0.01)
+
+
+def test_compare_and_loss_by_hand():
+    real = {"speed_q": [10.0, 20.0], "lc_left_share": 0.5}
+    sim = {"speed_q": [10.5, 20.0], "lc_left_share": 0.7}
+    rows = cal.compare(sim, real)
+    assert [(r["statistic"], r["ok"]) for r in rows] == [("speed_q", True), ("lc_left_share", False)]
+    # speed: mean((0.05/0.1)^2, 0) = 0.125; left share: (0.2/0.1)^2 = 4
+    assert cal.calibration_loss(rows) == pytest.approx(4.125)
+    assert "| speed (m/s), quantile 5 % | 10.000 | 10.500 | 5.0% | 10% | yes |" in cal.comparison_markdown(rows)
+
+
+def test_fitted_table_round_trips_through_toml():
+    values = {p.name: p.default for p in cal.PARAMETERS}
+    text = cal.table_toml(cal.fitted_table(values))
+    cfg = SimulationConfig()
+    from hltp.config import resolve
+    assert resolve(SimulationConfig(), table=tomllib.loads(text)) == cfg  # the defaults fit to themselves
+
+
+def test_preset_us101_is_a_valid_config():
+    cfg = preset_config("us101", minutes=1.0, seed=3)
+    assert cfg.minutes == 1.0 and cfg.seed == 3 and set(PRESETS) == {"us101"}
+    with pytest.raises(UserError, match="unknown simulation preset 'i80'"):
+        preset_config("i80")
+
+
+def test_simulate_like_fits_and_writes_a_config_it_accepts(tmp_path, capsys):
+    real_sim = tmp_path / "real"
+    assert main(["simulate", "--out", str(real_sim), "--minutes", "0.6", "--seed", "2", "--lanes", "2",
+                 "--set", "warmup_s=5", "--set", "drivers.car_speed_kmh=70,8", "--no-progress"]) == 0
+    assert main(["prepare", "--format", "ngsim", "--input", str(real_sim), "--out", str(tmp_path / "data"),
+                 "--no-progress"]) == 0
+    like = ["simulate", "--like", str(tmp_path / "data"), "--minutes", "0.3", "--lanes", "2",
+            "--set", "warmup_s=5", "--set", "calibration.minutes=0.2", "--set", "calibration.rounds=1",
+            "--set", "calibration.coarse=0.8", "--no-progress"]
+    assert main([*like, "--out", str(tmp_path / "fit")]) == 0
+    fit = json.loads((tmp_path / "fit" / "calibration.json").read_text())
+    start = fit["search"][0]
+    assert fit["loss"] <= start["loss"] and len(fit["search"]) <= 1 + len(cal.PARAMETERS)
+    assert start["values"]["desired_speed_kmh"] == pytest.approx(
+        min(160, fit["statistics"][1]["real"][-1] * 3.6 * 1.1), rel=1e-9)  # the guess from the 95 % speed
+    md = (tmp_path / "fit" / "calibration.md").read_text()
+    assert "| CV RMSE (m) at 5 s |" in md and "(not fitted)" in md
+    assert (tmp_path / "fit" / "calibration.png").stat().st_size > 0
+    # Deterministic: the same search again gives the same fit.
+    assert main([*like, "--out", str(tmp_path / "again")]) == 0
+    assert json.loads((tmp_path / "again" / "calibration.json").read_text())["fitted"] == fit["fitted"]
+    # calibrated.toml is a --config of hltp simulate.
+    assert main(["simulate", "--config", str(tmp_path / "fit" / "calibrated.toml"), "--minutes", "0.1",
+                 "--set", "warmup_s=1", "--out", str(tmp_path / "reuse"), "--no-progress"]) == 0
+    reused = json.loads(next((tmp_path / "reuse").glob("*.summary.json")).read_text())["config"]
+    assert reused["inflow_veh_h_lane"] == fit["fitted"]["inflow_veh_h_lane"]
+    assert reused["drivers"]["car_speed_kmh"] == fit["fitted"]["drivers"]["car_speed_kmh"]
+
+
+def test_simulate_like_of_no_dataset_is_one_line(tmp_path, capsys):
+    assert main(["simulate", "--like", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"),
+                 "--no-progress"]) == 2
+    assert "not a prepared dataset" in capsys.readouterr().err
