@@ -18,4 +18,7 @@ EXPERIMENTS: dict[str, str] = {
     "missing": "missing",
     "kdm-curves": "kdm_curves",
     "efficiency": "efficiency",
+    "learning-curve": "learning_curve",
 }
+# Not the paper's, and it simulates its own pretraining data and trains 28 runs: by name only.
+NOT_IN_ALL = ("learning-curve",)

@@ -1,0 +1,65 @@
+"""``hltp experiment learning-curve`` at the tiny budget: every point, both seeds, the records."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+import pytest
+
+from hltp.cli import main
+from hltp.data.dataset import open_prepared
+from hltp.data.subset import vehicle_subset
+from single_thread import one_thread  # noqa: F401 (autouse fixture)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("learning_curve")
+    assert main(["simulate", "--out", str(root / "sim"), "--minutes", "0.5", "--lanes", "3",
+                 "--no-progress"]) == 0
+    assert main(["prepare", "--format", "ngsim", "--input", str(root / "sim"), "--out", str(root / "data"),
+                 "--no-progress"]) == 0
+    return root / "data"
+
+
+def test_vehicle_subset_keeps_a_share_of_training_vehicles(data, tmp_path):
+    full = open_prepared(data)
+    half = vehicle_subset(data, tmp_path / "half", 0.5, seed=0)
+    train = full.split("train")
+    vehicles = np.unique(train.sample_keys(np.arange(len(train)))["vehicle"])
+    assert half["splits"]["train"]["vehicles"] == round(0.5 * len(vehicles))
+    sub = open_prepared(tmp_path / "half")
+    kept = sub.split("train")
+    assert set(np.unique(kept.sample_keys(np.arange(len(kept)))["vehicle"])) < set(vehicles)
+    assert len(sub.split("test")) == len(full.split("test")) and half["hash"] != full.manifest["hash"]
+    assert np.array_equal(sub.split("test").batch(np.arange(4)).fut, full.split("test").batch(np.arange(4)).fut)
+    assert vehicle_subset(data, tmp_path / "half", 0.5, seed=0)["hash"] == half["hash"]  # reused
+
+
+def test_learning_curve_at_the_tiny_budget(data, tmp_path, capsys):
+    out = tmp_path / "exp"
+    argv = ["experiment", "learning-curve", "--data", str(data), "--out", str(out), "--budget", "tiny",
+            "--seeds", "2"]
+    assert main(argv) == 0
+    result = json.loads((out / "learning-curve.json").read_text())
+    rows = result["rows"]
+    assert [(r["train_vehicle_fraction"], r["pretrained"], r["mirror"]) for r in rows] == [
+        (f, p, m) for m in (False, True) for f in (0.25, 0.5, 1.0) for p in (False, True)]
+    assert all(r["seeds"] == 2 and len(r["5s_seeds"]) == 2 for r in rows)
+    fractions = {r["train_vehicle_fraction"]: r["train_vehicles"] for r in rows}
+    assert fractions[0.25] < fractions[0.5] < fractions[1.0]
+    commands = [r["command"] for r in result["runs"]]
+    pre = [c for c in commands if "lc_real25_pre_mirror/seed1 " in c + " "]
+    assert pre and "--init" in pre[0] and "lc_pretrain_sim_mirror/seed1" in pre[0] and "train.mirror=true" in pre[0]
+    assert "simulated hours" in result["notes"][1] and "0.0167" in result["notes"][1]
+    md = (out / "learning-curve.md").read_text()
+    assert "| 25% (" in md and "| - | CV (constant velocity) |" in md and "--init" in md
+    assert (out / "learning-curve.png").read_bytes()[:4] == b"\x89PNG"
+    # A rerun reuses every run and the simulated data.
+    capsys.readouterr()
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert ": training" not in printed and "lc_real25_pre seed 1: done, reusing" in printed
