@@ -6,6 +6,7 @@ import argparse
 import time
 
 from hltp.demo.options import DemoConfig
+from hltp.data.simulate.presets import PRESETS
 from hltp.runtime.threads import add_threads_argument
 
 # The pipeline (torch) is imported inside run(), not here, so that `hltp --help` does not
@@ -28,6 +29,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", default="demo", help="output folder (default: demo)")
     p.add_argument("--minutes", type=float, default=d.minutes, help=f"simulated minutes (default {d.minutes:g})")
+    p.add_argument("--preset", default=d.preset, choices=[*sorted(PRESETS), ""],
+                   help=f"simulated traffic: a calibrated preset of 'hltp simulate --preset', or '' "
+                        f"for the simulator's defaults (default {d.preset})")
     p.add_argument("--epochs", type=int, default=d.epochs, help=f"epochs per model (default {d.epochs})")
     p.add_argument("--cslstm-epochs", type=int, default=d.cslstm_epochs,
                    help=f"CS-LSTM's epochs, the first {d.cslstm_pretrain_epochs} MSE pre-training "
@@ -46,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from hltp.evaluation.evaluate import format_table
 
     start = time.perf_counter()
-    cfg = DemoConfig(minutes=args.minutes, epochs=args.epochs, cslstm_epochs=args.cslstm_epochs, seed=args.seed,
+    cfg = DemoConfig(minutes=args.minutes, preset=args.preset, epochs=args.epochs, cslstm_epochs=args.cslstm_epochs, seed=args.seed,
                      max_train_samples=args.train_samples, progress=args.progress)
     reports = run_demo(args.out, cfg)
     print(format_table(reports))

@@ -13,6 +13,9 @@ from dataclasses import dataclass
 class DemoConfig:
     minutes: float = 2.0
     lanes: int = 3
+    # The simulated traffic: a calibrated preset (hltp.data.simulate.presets; us101 is fitted to
+    # real US-101 traffic, so the demo's errors are on a real highway's scale), "" for the defaults.
+    preset: str = "us101"
     seed: int = 0
     epochs: int = 3
     batch_size: int = 32

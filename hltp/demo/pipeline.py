@@ -36,6 +36,7 @@ from hltp.training import checkpoint as ck
 from hltp.data.prepare import PrepareConfig, prepare
 from hltp.data.simulate.config import SimulationConfig
 from hltp.data.simulate.output import simulate_to_folder
+from hltp.data.simulate.presets import preset_config
 from hltp.demo.options import DemoConfig
 from hltp.demo.steps import export_student, measure_models, write_report
 from hltp.errors import UserError
@@ -69,7 +70,8 @@ def _simulate(cfg: DemoConfig, sim_dir: Path, log: Callable[[str], None]) -> Non
     if list(sim_dir.glob("trajectories-*.txt")) and list(sim_dir.glob("*.summary.json")):
         log(f"simulation: reusing {sim_dir}")
         return
-    sim_cfg = SimulationConfig(minutes=cfg.minutes, lanes=cfg.lanes, seed=cfg.seed)
+    values = {"minutes": cfg.minutes, "lanes": cfg.lanes, "seed": cfg.seed}
+    sim_cfg = preset_config(cfg.preset, **values) if cfg.preset else SimulationConfig(**values)
     path, _, summary = simulate_to_folder(sim_cfg, sim_dir, progress=cfg.progress)
     log(f"simulation: {summary['vehicles']:,} vehicles, {summary['rows']:,} rows -> {path}")
 
