@@ -7,8 +7,8 @@ import time
 
 from hltp.config import read_toml, resolve, to_dict
 from hltp.data.simulate.config import SimulationConfig
+from hltp.cli.args import add_config_argument, add_progress_argument, add_set_argument, add_threads_argument
 from hltp.data.simulate.presets import PRESETS
-from hltp.runtime.threads import add_threads_argument
 
 # The simulator and its writer (torch, through hltp.data.schema) are imported inside run(),
 # not here, so that `hltp --help` does not import torch.
@@ -41,14 +41,11 @@ def register(subparsers) -> None:
                    help="first fit the driver and demand parameters to DIR, a prepared real "
                         "dataset ('hltp prepare --out'), then simulate with them; writes "
                         "calibrated.toml (a --config), calibration.md/.json/.png beside the recording")
-    p.add_argument("--config", metavar="FILE.toml",
-                   help="SimulationConfig values (keys as in the .summary.json 'config')")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one config value, e.g. --set drivers.truck_fraction=0.1 "
+    add_config_argument(p, help="SimulationConfig values (keys as in the .summary.json 'config')")
+    add_set_argument(p, metavar="KEY=VALUE", help="override one config value, e.g. --set drivers.truck_fraction=0.1 "
                         "(repeatable; over --config, under the flags above); calibration.KEY=VALUE "
                         "sets the --like search (minutes, seed, rounds, fit_headway)")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
-                   help="show a progress bar")
+    add_progress_argument(p, help="show a progress bar")
     add_threads_argument(p)
     p.set_defaults(func=run)
 
@@ -57,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from hltp.data.simulate.output import simulate_to_folder
     from hltp.data.simulate.presets import preset_table
 
-    sim_sets = [s for s in args.set if not s.strip().startswith("calibration.")]
+    sim_sets = [s for s in args.overrides if not s.strip().startswith("calibration.")]
     base = resolve(SimulationConfig(), table=preset_table(args.preset) if args.preset else None)
     cfg = resolve(base, table=read_toml(args.config) if args.config else None, overrides=sim_sets,
                   flags={k: getattr(args, k) for k in ("minutes", "lanes", "seed", "name", "ramp")})
@@ -93,7 +90,7 @@ def _calibrated(args: argparse.Namespace, cfg: SimulationConfig):
 
     out = Path(args.out)
     check_output_folder(out)
-    cc = resolve(cal.CalibrationConfig(), overrides=[s.strip()[len("calibration."):] for s in args.set
+    cc = resolve(cal.CalibrationConfig(), overrides=[s.strip()[len("calibration."):] for s in args.overrides
                                                      if s.strip().startswith("calibration.")],
                  prefix="calibration.")
     real = traffic_statistics(prepared_tracks(args.like))
