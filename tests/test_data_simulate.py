@@ -335,7 +335,7 @@ def _fleet(y, lane, lane_from, lc_time, lc_dur, length):
     return Fleet(vid=np.arange(1, n + 1), y=np.asarray(y, float), v=np.full(n, 20.0),
                  lane=np.asarray(lane), lane_from=np.asarray(lane_from),
                  lc_time=np.asarray(lc_time, float), lc_dur=np.asarray(lc_dur, float),
-                 cooldown=np.zeros(n), wander=np.zeros(n), noise=np.zeros((n, 2)),
+                 cooldown=np.zeros(n), wander=np.zeros(n), acc_error=np.zeros(n), noise=np.zeros((n, 2)),
                  v0=30 * ones, T=1.5 * ones, a_max=ones, b=2 * ones, s0=2 * ones,
                  politeness=np.zeros(n), length=np.asarray(length, float))
 

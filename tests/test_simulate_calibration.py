@@ -78,7 +78,7 @@ def test_compare_and_loss_by_hand():
 
 
 def test_fitted_table_round_trips_through_toml():
-    values = {p.name: p.default for p in cal.PARAMETERS}
+    values = {p.name: p.read(SimulationConfig()) for p in cal.PARAMETERS}
     text = cal.table_toml(cal.fitted_table(values))
     cfg = SimulationConfig()
     from hltp.config import resolve

@@ -42,7 +42,7 @@ def register(subparsers) -> None:
                         "pretrained on simulated traffic, then fine-tuned here); recorded in the config")
     p.add_argument("--freeze", metavar="MODULES",
                    help="with --init: comma-separated model modules to keep at RUN's weights "
-                        "(e.g. 'encoder'; 'hltp params' lists a model's modules)")
+                        "(e.g. 'temporal,spatial' of a teacher; 'hltp params' lists them)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
     add_progress_argument(p, default=None, help="progress bars (default: train.progress, on); in a file or log one line "

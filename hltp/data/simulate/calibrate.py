@@ -38,7 +38,7 @@ class CalibrationConfig:
 
     minutes: float = 3.0          # simulated per evaluation: short, the search runs dozens
     seed: int = 11                # one fixed seed for every evaluation: a deterministic search
-    rounds: int = 2               # coarse steps, then fine ones
+    rounds: int = 2               # coarse steps, then fine ones; 0 measures the start only
     coarse: tuple[float, ...] = (0.5, 0.75, 1.35, 1.8)   # multiples tried in round 1
     fine: tuple[float, ...] = (0.88, 1.13)               # in later rounds
     # The time headway is reported but not fitted by default: a real excerpt that keeps
@@ -72,7 +72,7 @@ class Parameter:
     (nested, as ``--config`` reads it)."""
 
     name: str
-    default: float
+    read: Callable[[SimulationConfig], float]   # its value in a config
     table: Callable[[dict[str, float]], dict[str, Any]]
     low: float
     high: float
@@ -103,18 +103,20 @@ def _scalar(key: str) -> Callable[[dict[str, float]], dict[str, Any]]:
     return lambda values: {key: round(float(values[key]), 5)}
 
 
-_D = SimulationConfig()
 PARAMETERS = (  # in the order the search visits them
-    Parameter("desired_speed_kmh", _DEFAULT_DRIVERS.car_speed_kmh[0], _speed_table, 20.0, 160.0),
-    Parameter("speed_spread", _DEFAULT_DRIVERS.car_speed_kmh[1] / _DEFAULT_DRIVERS.car_speed_kmh[0],
+    Parameter("desired_speed_kmh", lambda c: c.drivers.car_speed_kmh[0], _speed_table, 20.0, 160.0),
+    Parameter("speed_spread", lambda c: c.drivers.car_speed_kmh[1] / c.drivers.car_speed_kmh[0],
               _speed_table, 0.02, 0.45),
-    Parameter("inflow_veh_h_lane", _D.inflow_veh_h_lane, _scalar("inflow_veh_h_lane"), 200.0, 2600.0),
-    Parameter("time_gap_s", float(np.mean(_DEFAULT_DRIVERS.car_time_gap_s)), _gap_table, 0.6, 3.0),
-    Parameter("acceleration_scale", 1.0, _acceleration_table, 0.3, 4.0),
-    Parameter("decision_interval_s", _D.decision_interval_s, _scalar("decision_interval_s"), 0.1, 20.0),
-    Parameter("keep_right_bias", _D.keep_right_bias, _scalar("keep_right_bias"), 0.005, 2.0),
-    Parameter("noise_ft", _D.noise_ft, _scalar("noise_ft"), 0.0, 3.0),
-    Parameter("noise_tau_s", _D.noise_tau_s, _scalar("noise_tau_s"), 0.1, 10.0),
+    Parameter("inflow_veh_h_lane", lambda c: c.inflow_veh_h_lane, _scalar("inflow_veh_h_lane"), 200.0, 2600.0),
+    Parameter("time_gap_s", lambda c: float(np.mean(c.drivers.car_time_gap_s)), _gap_table, 0.6, 3.0),
+    Parameter("acceleration_scale", lambda c: c.drivers.car_max_acc[0] / _DEFAULT_DRIVERS.car_max_acc[0],
+              _acceleration_table, 0.3, 4.0),
+    Parameter("decision_interval_s", lambda c: c.decision_interval_s, _scalar("decision_interval_s"), 0.1, 20.0),
+    Parameter("keep_right_bias", lambda c: c.keep_right_bias, _scalar("keep_right_bias"), 0.005, 2.0),
+    Parameter("noise_ft", lambda c: c.noise_ft, _scalar("noise_ft"), 0.0, 3.0),
+    Parameter("noise_tau_s", lambda c: c.noise_tau_s, _scalar("noise_tau_s"), 0.1, 10.0),
+    Parameter("acc_noise_mps2", lambda c: c.acc_noise_mps2, _scalar("acc_noise_mps2"), 0.0, 3.0),
+    Parameter("acc_noise_tau_s", lambda c: c.acc_noise_tau_s, _scalar("acc_noise_tau_s"), 0.2, 10.0),
 )
 
 
@@ -160,10 +162,12 @@ def calibration_loss(rows: list[dict[str, Any]]) -> float:
                      for r in rows))
 
 
-def initial_values(real: dict[str, Any]) -> dict[str, float]:
-    """The search's starting point: defaults, the desired speed from the real 95 % speed."""
-    values = {p.name: p.default for p in PARAMETERS}
-    values["desired_speed_kmh"] = float(np.clip(real["speed_q"][-1] * 3.6 * 1.1, 20, 160))
+def initial_values(real: dict[str, Any], base: SimulationConfig) -> dict[str, float]:
+    """The search's starting point: ``base``'s values (a preset or a TOML is refined); for
+    the plain defaults, the desired speed is first guessed from the real 95 % speed."""
+    values = {p.name: float(p.read(base)) for p in PARAMETERS}
+    if values == {p.name: float(p.read(SimulationConfig())) for p in PARAMETERS}:
+        values["desired_speed_kmh"] = float(np.clip(real["speed_q"][-1] * 3.6 * 1.1, 20, 160))
     return values
 
 
@@ -183,14 +187,14 @@ def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
             progress(1)
         return loss, stats
 
-    values = initial_values(real)
+    values = initial_values(real, base)
     best, stats = evaluate(values)
     trail = [{"values": dict(values), "loss": best}]
     for rnd in range(cc.rounds):
         for p in PARAMETERS:
             for factor in (cc.coarse if rnd == 0 else cc.fine):
                 trial = dict(values)
-                start = values[p.name] if values[p.name] > 0 else 0.05  # let a zero grow
+                start = values[p.name] or p.high / 8  # a zero grows from an eighth of its range
                 trial[p.name] = float(np.clip(start * factor, p.low, p.high))
                 if trial[p.name] == values[p.name]:  # at a bound already
                     if progress is not None:

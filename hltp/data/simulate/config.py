@@ -89,6 +89,11 @@ class SimulationConfig:
     wander_tau_s: float = 4.0
     noise_ft: float = 0.3                # measurement noise on written positions, std
     noise_tau_s: float = 0.5
+    # A human driver misjudges: each driver's acceleration carries an AR(1) error of this std
+    # (Treiber, Kesting & Helbing 2006, "Delays, inaccuracies and anticipation in microscopic
+    # traffic models"); 0 keeps the exact IDM.
+    acc_noise_mps2: float = 0.0
+    acc_noise_tau_s: float = 1.0
     start_time_ms: int = 1_118_846_980_000  # Global_Time of the first frame
     first_frame: int = 1
     drivers: DriverPopulation = field(default_factory=DriverPopulation)
@@ -110,9 +115,9 @@ class SimulationConfig:
             (min(self.first_frame, self.start_time_ms) >= 0,
              "first_frame and start_time_ms must be >= 0 (NGSIM frame numbers and times)"),
             (0 <= self.demand_swing <= 1, f"demand_swing must be in [0, 1], got {self.demand_swing}"),
-            (min(self.noise_ft, self.wander_ft, self.warmup_s) >= 0,
-             "noise_ft, wander_ft and warmup_s must be >= 0"),
-            (min(self.noise_tau_s, self.wander_tau_s, self.decision_interval_s,
+            (min(self.noise_ft, self.wander_ft, self.warmup_s, self.acc_noise_mps2) >= 0,
+             "noise_ft, wander_ft, warmup_s and acc_noise_mps2 must be >= 0"),
+            (min(self.noise_tau_s, self.wander_tau_s, self.decision_interval_s, self.acc_noise_tau_s,
                  self.demand_period_s) > 0, "time constants must be > 0"),
             (re.fullmatch(r"[A-Za-z0-9._-]*", self.name) is not None,
              f"name may hold only letters, digits, '.', '_' and '-', got {self.name!r}"),

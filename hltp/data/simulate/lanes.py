@@ -44,6 +44,7 @@ class Fleet:
     lc_dur: np.ndarray     # s the lane change takes
     cooldown: np.ndarray   # s until the next lane change may begin
     wander: np.ndarray     # lateral offset from the lane centre, m
+    acc_error: np.ndarray  # the driver's acceleration error, m/s^2 (0 without acc_noise_mps2)
     noise: np.ndarray      # (n, 2) measurement noise (x, y), m
     v0: np.ndarray         # IDM desired speed, m/s
     T: np.ndarray          # IDM time gap, s

@@ -90,6 +90,7 @@ class HighwaySimulator:
         self.lane_changes = {"left": 0, "right": 0}
         self.phi_wander = np.exp(-self.dt / cfg.wander_tau_s)
         self.phi_noise = np.exp(-self.dt / cfg.noise_tau_s)
+        self.phi_acc = np.exp(-self.dt / cfg.acc_noise_tau_s)
 
     def _new_fleet(self, drivers, y, v, lane) -> Fleet:
         n = len(y)
@@ -99,6 +100,8 @@ class HighwaySimulator:
             y=y, v=v, lane=lane, lane_from=np.zeros(n, dtype=np.int64), lc_time=np.zeros(n),
             lc_dur=np.zeros(n), cooldown=np.zeros(n),
             wander=self.rng.standard_normal(n) * cfg.wander_ft * FT,
+            acc_error=(self.rng.standard_normal(n) * cfg.acc_noise_mps2 if cfg.acc_noise_mps2 > 0
+                       else np.zeros(n)),  # no draw at 0: recordings without it stay byte-identical
             noise=self.rng.standard_normal((n, 2)) * cfg.noise_ft * FT,
             **{k: drivers[k] for k in ("v0", "T", "a_max", "b", "s0", "politeness", "length")},
         )
@@ -296,6 +299,10 @@ class HighwaySimulator:
             x = self._lateral()
             f = self.fleet
             self._lane_change_decisions(s, acc)
+            if cfg.acc_noise_mps2 > 0:  # decisions read the IDM; the driver applies it with error
+                acc = np.maximum(acc + f.acc_error, -MAX_DECEL)
+                f.acc_error = (self.phi_acc * f.acc_error + np.sqrt(1 - self.phi_acc**2) * cfg.acc_noise_mps2
+                               * self.rng.standard_normal(len(f)))
             v_new = f.v + acc * self.dt
             acc = np.where(v_new < 0, -f.v / self.dt, acc)  # stop exactly within the step
             if k >= warm:
