@@ -40,6 +40,7 @@ STATED = {
     "experiments.md": lambda s: (s["tiny"].train_overrides("student")[:2]
                                  == ["train.max_train_samples=48", "train.max_val_samples=16"]
                                  and (s["paper"].epochs, s["paper"].batch_size, s["paper"].seeds) == (10, 256, 3)),
+    "simulation.md": lambda s: s["changes"] == (0, 1) and (s["us101"].minutes, s["us101"].seed) == (5, 7),
     # After the 8th step the streaming graph's prediction is the sequence model's.
     "deployment.md": lambda s: s["traj"].shape == (1, 6, 25, 5) and _close(s["traj"], s["student"], s["sample"]),
 }

@@ -125,3 +125,23 @@ def test_simulate_like_of_no_dataset_is_one_line(tmp_path, capsys):
     assert main(["simulate", "--like", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"),
                  "--no-progress"]) == 2
     assert "not a prepared dataset" in capsys.readouterr().err
+
+
+def test_a_simulation_prepared_like_a_real_csv_has_the_same_statistics(tmp_path):
+    from hltp.data.prepare import PrepareConfig, prepare
+    from hltp.data.readers.options import ReadOptions
+    from hltp.data.simulate.like_real import csv_options, write_like
+    from hltp.data.simulate.traffic import simulate
+
+    options = ReadOptions(columns="id=Vehicle_ID,time=Global_Time,x=local_x(m),y=local_y(m)", units="m",
+                          time_unit="ms", lane_width=3.7)
+    result = simulate(SimulationConfig(minutes=0.4, lanes=2, seed=5, warmup_s=10))
+    write_like(result, tmp_path / "sim.csv", options)
+    assert (tmp_path / "sim.csv").read_text().splitlines()[0] == "Vehicle_ID,Global_Time,local_x(m),local_y(m)"
+    prepare("csv", [tmp_path / "sim.csv"], tmp_path / "data", PrepareConfig(read=options), progress=False)
+    assert csv_options(tmp_path / "data") == options
+    direct = traffic_statistics(cal.result_tracks(result))
+    prepared = traffic_statistics(prepared_tracks(tmp_path / "data"))
+    assert prepared["samples"] == direct["samples"] > 0
+    np.testing.assert_allclose(prepared["cv_rmse"], direct["cv_rmse"], rtol=1e-3)
+    np.testing.assert_allclose(prepared["speed_q"], direct["speed_q"], rtol=1e-3)

@@ -6,17 +6,22 @@ Each point trains the teacher on 25 / 50 / 100 % of the real training split's ve
 unchanged), four ways: from scratch or fine-tuned (``--init``) from a teacher pretrained
 on simulated traffic of the calibrated ``us101`` preset, each with and without
 ``train.mirror``. The simulated recording (:data:`SIM_MINUTES` per budget; the hours are
-in the notes) is simulated and prepared once under ``OUT/learning-curve/``. Every run is
+in the notes) is simulated and prepared once under ``OUT/learning-curve/``, the way
+``--data`` was prepared where that is a positions-only CSV (the US-101 excerpt). Every run is
 scored on the same test samples of ``--data`` against constant velocity.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
+from hltp.data.cache import check_output_folder, make_folder
 from hltp.data.prepare import PrepareConfig, prepare
-from hltp.data.simulate.output import simulate_to_folder
+from hltp.data.simulate.like_real import csv_options, write_like
+from hltp.data.simulate.output import write_simulation
 from hltp.data.simulate.presets import preset_config
+from hltp.data.simulate.traffic import simulate
 from hltp.data.subset import vehicle_subset
 from hltp.experiments.report import (ExperimentResult, Table, delta_cell, seed_columns, spread_legend,
                                      versus)
@@ -34,14 +39,29 @@ SUBSET_SEED = 0
 
 
 def simulated_data(runner: Runner) -> tuple[Path, float]:
-    """The prepared simulated recording for pretraining (made once) and its hours."""
+    """The prepared simulated recording for pretraining (made once) and its hours.
+
+    It is prepared as ``--data`` was where that is a positions-only CSV
+    (:mod:`hltp.data.simulate.like_real`): speeds and lanes from positions on both sides.
+    """
     minutes = SIM_MINUTES.get(runner.budget.name, SIM_MINUTES["cpu"])
     root = runner.out / "learning-curve"
-    raw = root / f"sim-{PRESET}-{minutes:g}min"
-    if not list(raw.glob("*.summary.json")):
-        simulate_to_folder(preset_config(PRESET, minutes=minutes, seed=SIM_SEED), raw, progress=runner.progress)
-    data = root / f"sim-{PRESET}-{minutes:g}min-data"
-    prepare("ngsim", [raw], data, PrepareConfig(), progress=runner.progress)  # a cache hit on reruns
+    name = f"sim-{PRESET}-{minutes:g}min"
+    raw, like, data = root / name, root / f"{name}-like-real" / "trajectories.csv", root / f"{name}-data"
+    options = csv_options(runner.data)
+    if not list(raw.glob("*.summary.json")) or (options is not None and not like.exists()):
+        check_output_folder(raw)
+        make_folder(raw)
+        result = simulate(preset_config(PRESET, minutes=minutes, seed=SIM_SEED))
+        write_simulation(result, raw)
+        if options is not None:
+            make_folder(like.parent)
+            write_like(result, like, options)
+    if options is None:
+        prepare("ngsim", [raw], data, PrepareConfig(), progress=runner.progress)  # a cache hit on reruns
+    else:
+        prepare("csv", [like], data, PrepareConfig(read=dataclasses.replace(options, progress=runner.progress)),
+                progress=runner.progress)
     return data, minutes / 60
 
 
