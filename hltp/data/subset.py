@@ -7,8 +7,8 @@ the dropped vehicles still appear as neighbours (they are on the road; only thei
 trajectories are no longer training targets). The subset's hash is derived from the
 source's, the fraction and the seed, so runs trained on it record what they saw.
 
->>> chosen_vehicles(np.array([5, 5, 7, 9, 9, 9]), 0.5, seed=0).tolist()
-[9]
+>>> chosen_vehicles(np.array([5, 5, 7, 9, 9, 9]), 0.5, seed=0).tolist()  # 2 of 3 (round half to even)
+[5, 9]
 """
 
 from __future__ import annotations

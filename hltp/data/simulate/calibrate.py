@@ -11,9 +11,9 @@ keeps the best; a second round tries finer steps. The objective is
 ``CalibrationConfig`` give the same fit.
 
 >>> real = {"speed_q": [10.0] * 5, "cv_rmse": [1.0] * 5, "lc_per_veh_km": 1.0}
->>> sim = {"speed_q": [11.0] * 5, "cv_rmse": [1.0] * 5, "lc_per_veh_km": 1.2}
+>>> sim = {"speed_q": [10.5] * 5, "cv_rmse": [1.0] * 5, "lc_per_veh_km": 1.3}
 >>> [(r["statistic"], round(r["error"], 3), r["ok"]) for r in compare(sim, real)]
-[('speed_q', 0.1, True), ('cv_rmse', 0.0, True), ('lc_per_veh_km', 0.2, True)]
+[('cv_rmse', 0.0, True), ('speed_q', 0.05, True), ('lc_per_veh_km', 0.3, False)]
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ statistics are in that page.
 >>> sorted(PRESETS)
 ['us101']
 >>> preset_config("us101", minutes=2).minutes
-2
+2.0
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ from columns the other lacks (the US-101 excerpt has no speed, acceleration or
 lane column; the simulator writes exact ones):
 
 * ``speed_q`` (m/s): the 5/25/50/75/95 % quantiles of the speed from
-  consecutive positions, ``|p[r] - p[r-1]| / 0.1 s``;
+  consecutive positions, ``|p[r] - p[r-1]| / 0.1 s`` (a track's first row takes its
+  second's, as the first acceleration does);
 * ``acc_spread`` (m/s^2): the 90 % range (95 % minus 5 % quantile) of the
   acceleration from consecutive speeds, the noise of the measurement included
   (which is why the simulator's position noise is a calibrated parameter);
@@ -29,7 +30,7 @@ lane column; the simulator writes exact ones):
 >>> t = TrackArrays(vehicle=np.ones(4, int), frame=np.arange(4), x=np.zeros(4),
 ...                 y=np.array([0.0, 1.0, 2.5, 4.5]), lane_width=3.7)
 >>> speeds(t).round(2).tolist(), accelerations(t).round(2).tolist()
-([15.0, 10.0, 15.0, 20.0], [50.0, -50.0, 50.0, 50.0])
+([10.0, 10.0, 15.0, 20.0], [0.0, 0.0, 50.0, 50.0])
 """
 
 from __future__ import annotations
