@@ -24,7 +24,24 @@ from hltp.data.simulate.config import SimulationConfig
 from hltp.errors import UserError
 
 PRESETS: dict[str, dict[str, Any]] = {
-    "us101": {},
+    # Found by the search of hltp.data.simulate.calibrate (loss 5.07), in two legs: from the
+    # defaults without the drivers' acceleration error, then from that fit with it at 0.8.
+    "us101": {
+        "inflow_veh_h_lane": 1050.0,
+        "decision_interval_s": 1.4,
+        "keep_right_bias": 0.09944,
+        "noise_ft": 0.1125,
+        "noise_tau_s": 0.80325,
+        "acc_noise_mps2": 0.8,
+        "acc_noise_tau_s": 1.0,
+        "drivers": {
+            "car_speed_kmh": [75.484, 12.738],
+            "truck_speed_kmh": [59.309, 4.549],
+            "car_time_gap_s": [1.069, 1.869],
+            "car_max_acc": [1.3334, 2.6668],
+            "comfortable_decel": [2.0001, 3.3335],
+        },
+    },
 }
 
 
