@@ -31,6 +31,8 @@ def test_vehicle_subset_keeps_a_share_of_training_vehicles(data, tmp_path):
     train = full.split("train")
     vehicles = np.unique(train.sample_keys(np.arange(len(train)))["vehicle"])
     assert half["splits"]["train"]["vehicles"] == round(0.5 * len(vehicles))
+    kept_lon = np.load(tmp_path / "half" / "train" / "lon.npy")
+    assert half["splits"]["train"]["lon"] == {"normal": int((kept_lon == 0).sum()), "brake": int((kept_lon == 1).sum())}
     sub = open_prepared(tmp_path / "half")
     kept = sub.split("train")
     assert set(np.unique(kept.sample_keys(np.arange(len(kept)))["vehicle"])) < set(vehicles)

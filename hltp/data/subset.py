@@ -22,6 +22,7 @@ import numpy as np
 
 from hltp.data.cache import MANIFEST, atomic_directory, read_manifest
 from hltp.data.dataset import SAMPLE_ARRAYS, open_prepared
+from hltp.data.maneuvers import LAT_NAMES, LON_NAMES
 from hltp.data.splits import SPLIT_NAMES
 from hltp.errors import UserError
 
@@ -31,6 +32,11 @@ def chosen_vehicles(keys: np.ndarray, fraction: float, seed: int) -> np.ndarray:
     unique = np.unique(keys)
     n = max(1, int(round(fraction * len(unique))))
     return np.sort(np.random.default_rng([seed, 4099]).choice(unique, size=n, replace=False))
+
+
+def _counts(labels: np.ndarray, names: tuple[str, ...]) -> dict[str, int]:
+    counts = np.bincount(labels.astype(np.int64), minlength=len(names))
+    return {name: int(counts[i]) for i, name in enumerate(names)}
 
 
 def vehicle_subset(src: str | Path, dst: str | Path, fraction: float, seed: int = 0) -> dict:
@@ -64,8 +70,7 @@ def vehicle_subset(src: str | Path, dst: str | Path, fraction: float, seed: int 
         lon = np.load(src / "train" / "lon.npy")[keep]
         split = manifest["splits"]["train"]
         split.update(samples=int(keep.sum()), vehicles=int(len(np.unique(vehicle[keep]))),
-                     lat=dict(zip(split["lat"], map(int, np.bincount(lat, minlength=len(split["lat"]))))),
-                     lon=dict(zip(split["lon"], map(int, np.bincount(lon, minlength=len(split["lon"]))))))
+                     lat=_counts(lat, LAT_NAMES), lon=_counts(lon, LON_NAMES[:manifest["n_lon"]]))
         manifest.update(hash=key, subset={"source": str(src.resolve()), "source_hash": data.manifest["hash"],
                                           "train_vehicle_fraction": fraction, "seed": seed})
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))

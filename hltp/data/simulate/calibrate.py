@@ -36,7 +36,10 @@ _DEFAULT_DRIVERS = DriverPopulation()
 class CalibrationConfig:
     """How ``hltp simulate --like`` searches (``--set calibration.KEY=VALUE``)."""
 
-    minutes: float = 3.0          # simulated per evaluation: short, the search runs dozens
+    # Simulated per evaluation: short, the search runs dozens, but one whole demand cycle
+    # (SimulationConfig.demand_period_s, 5 min): a fit to part of the cycle (the us101 preset
+    # was fitted on 3 min) misses its speed quantiles further on a longer recording.
+    minutes: float = 5.0
     seed: int = 11                # one fixed seed for every evaluation: a deterministic search
     rounds: int = 2               # coarse steps, then fine ones; 0 measures the start only
     coarse: tuple[float, ...] = (0.5, 0.75, 1.35, 1.8)   # multiples tried in round 1
