@@ -47,7 +47,7 @@ def register(subparsers) -> None:
                         "sets the --like search (minutes, seed, rounds, fit_headway)")
     add_progress_argument(p, help="show a progress bar")
     add_threads_argument(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_is_folder=True)
 
 
 def run(args: argparse.Namespace) -> int:

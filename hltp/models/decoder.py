@@ -40,9 +40,11 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Count, Size
 from hltp.models.decoder_oneshot import OneShotTrajectory
 from hltp.models.decoder_spiking import SpikingTrajectory
 from hltp.models.output import Prediction
+from hltp.runtime.precision import run_recurrent
 
 # Smallest predicted standard deviation (metres) and largest |correlation|:
 # keeps the bivariate-Gaussian NLL finite however the raw outputs drift.
@@ -55,9 +57,9 @@ DECODER_KINDS = ("lstm", "oneshot", "spiking")
 
 @dataclass
 class DecoderConfig:
-    hidden: int = 128  # D: LSTM hidden size, one-shot hidden width, or spiking neurons
+    hidden: Size = 128  # D: LSTM hidden size, one-shot hidden width, or spiking neurons
     kind: Literal["lstm", "oneshot", "spiking"] = "lstm"
-    basis: int = 0     # oneshot only: R temporal basis functions, 0 to emit every step directly
+    basis: Count = 0   # oneshot only: R temporal basis functions, 0 to emit every step directly
 
 
 def gaussian_params(raw: Tensor, drift: Tensor | None = None) -> Tensor:
@@ -185,5 +187,5 @@ class MultimodalDecoder(nn.Module):
             x = torch.cat([x.expand(b, m, -1), codes.expand(b, m, -1)], dim=-1)  # (B, M', F + K)
         m = x.shape[1]
         steps = x.reshape(b * m, 1, -1).expand(-1, self.fut_steps, -1)  # (B * M', T_f, F + K)
-        h, _ = self.lstm(steps)  # (B * M', T_f, D)
+        h, _ = run_recurrent(self.lstm, steps)  # (B * M', T_f, D)
         return self.out(h).view(b, m, self.fut_steps, 5)  # (B, M', T_f, 5)
