@@ -6,7 +6,7 @@ import argparse
 import time
 
 from hltp.errors import UserError
-from hltp.experiments import EXPERIMENTS
+from hltp.experiments import EXPERIMENTS, NOT_IN_ALL
 from hltp.experiments.budget import BUDGETS, get_budget
 from hltp.cli.args import (add_config_argument, add_data_argument, add_device_argument, add_progress_argument,
                            add_threads_argument)
@@ -28,7 +28,7 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("name", choices=[*EXPERIMENTS, "all"], metavar="NAME",
-                   help=f"one of {', '.join(EXPERIMENTS)}, or all")
+                   help=f"one of {', '.join(EXPERIMENTS)}, or all (every one but {', '.join(NOT_IN_ALL)})")
     add_data_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
     p.add_argument("--budget", default="cpu", choices=list(BUDGETS),
