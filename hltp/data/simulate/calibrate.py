@@ -19,6 +19,7 @@ keeps the best; a second round tries finer steps. The objective is
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -242,9 +243,8 @@ def comparison_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def table_toml(table: dict[str, Any]) -> str:
-    """``table`` (scalars, then sub-tables) as TOML text that ``hltp simulate --config`` reads."""
-    import json
-
+    """``table`` (scalars, then sub-tables) as TOML text that ``hltp simulate --config`` reads
+    (JSON's spelling of numbers and lists is TOML's)."""
     lines = [f"{k} = {json.dumps(v)}" for k, v in table.items() if not isinstance(v, dict)]
     for name, sub in table.items():
         if isinstance(sub, dict):

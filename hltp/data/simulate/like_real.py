@@ -12,7 +12,6 @@ time/frame, x and y, keeps NGSIM's reading (:func:`csv_options` is None).
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np

@@ -40,9 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hltp.data.cache import read_manifest
 from hltp.data.maneuvers import ManeuverConfig, longitudinal_labels
 from hltp.data.samples import SampleConfig, future_offsets, sample_rows, segment_bounds
 from hltp.data.schema import FRAME_PERIOD_S, FT
+from hltp.errors import UserError
 
 SPEED_QUANTILES = (5, 25, 50, 75, 95)
 HEADWAY_QUANTILES = (25, 50, 75)
@@ -167,9 +169,6 @@ def prepared_tracks(folder: str | Path) -> TrackArrays:
 
     The lane width is the one given to ``--lane-width`` at preparation, else NGSIM's 12 ft.
     """
-    from hltp.data.cache import read_manifest  # noqa: PLC0415 - only for prepared input
-    from hltp.errors import UserError
-
     folder = Path(folder)
     manifest = read_manifest(folder) if folder.is_dir() else None
     if manifest is None:
