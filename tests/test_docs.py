@@ -47,6 +47,7 @@ STATED = {
                                  s["train"].restart_epochs, s["train"].batch_size) == (False, "lstm", "paper", 1, 256)
                                 and (s["default_model"].velocity_anchor, s["default_train"].restart_epochs) == (True, 0)
                                 and "model.velocity_anchor=false" in s["paper_items"]),
+    "simulation.md": lambda s: s["changes"] == (0, 1) and (s["us101"].minutes, s["us101"].seed) == (5, 7),
     # After the 8th step the streaming graph's prediction is the sequence model's.
     "deployment.md": lambda s: s["traj"].shape == (1, 6, 25, 5) and _close(s["traj"], s["student"], s["sample"]),
 }

@@ -44,6 +44,12 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     add_device_argument(p)
     add_precision_argument(p, default=None)
+    p.add_argument("--init", metavar="RUN",
+                   help="start from the model weights of RUN, a run of the same kind (e.g. "
+                        "pretrained on simulated traffic, then fine-tuned here); recorded in the config")
+    p.add_argument("--freeze", metavar="MODULES",
+                   help="with --init: comma-separated model modules to keep at RUN's weights "
+                        "(e.g. 'temporal,spatial' of a teacher; 'hltp params' lists them)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
     add_progress_argument(p, default=None, help="progress bars (default: train.progress, on); in a file or log one line "
@@ -60,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
         progress=args.progress,
-        threads=args.threads, precision=args.precision, preset=args.preset,
+        threads=args.threads, precision=args.precision, preset=args.preset, init=args.init,
+        freeze=tuple(m.strip() for m in (args.freeze or "").split(",") if m.strip()),
     ))
     if history and os.environ.get("RANK", "0") == "0":
         last = history[-1]

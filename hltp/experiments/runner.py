@@ -45,6 +45,8 @@ class RunSpec:
     teacher: "RunSpec | None" = None  # a distilled student's teacher run
     alone: bool = False             # a student trained without a teacher (--no-teacher)
     preset: str | None = None       # --preset of this run (and its teacher's); None: the folder's
+    data: str | None = None         # trained on this prepared folder instead of the runner's
+    init: "RunSpec | None" = None   # fine-tuned from this run's weights (--init)
 
 
 @dataclass
@@ -102,11 +104,12 @@ class Runner:
         recipe = {k for k in pinned_keys(preset, spec.kind) if k.startswith("train.") and k != "train.epochs"}
         teacher = self.run_dir(spec.teacher, seed) if spec.teacher is not None else None
         budget_items = [i for i in b.train_overrides(spec.kind) if i.split("=", 1)[0] not in recipe]
-        return TrainRequest(kind=spec.kind, data=str(self.data), out=str(self.run_dir(spec, seed)),
+        init = self.run_dir(spec.init, seed) if spec.init is not None else None
+        return TrainRequest(kind=spec.kind, data=spec.data or str(self.data), out=str(self.run_dir(spec, seed)),
                             teacher=str(teacher) if teacher else None, alone=spec.alone,
                             config_file=self.config_file, device=self.device, epochs=b.epochs,
                             batch_size=None if "train.batch_size" in recipe else b.batch_size, seed=seed,
-                            preset=preset,
+                            preset=preset, init=str(init) if init else None,
                             overrides=[*budget_items, *spec.overrides, f"train.progress={self.progress}"])
 
     def train(self, spec: RunSpec, seed: int) -> Path:
@@ -114,8 +117,9 @@ class Runner:
         run = self.run_dir(spec, seed)
         if (self.folder_name(spec), seed) in self._done:
             return run
-        if spec.teacher is not None:
-            self.train(spec.teacher, seed)
+        for before in (spec.teacher, spec.init):
+            if before is not None:
+                self.train(before, seed)
         req = self.train_request(spec, seed)
         status = train_or_reuse(req, label=f"{self.folder_name(spec)} seed {seed}", log=self.log,
                                 record="experiment_run.json")
