@@ -41,6 +41,7 @@ from hltp.training import checkpoint as ck
 from hltp.data.prepare import PrepareConfig, prepare
 from hltp.data.simulate.config import SimulationConfig
 from hltp.data.simulate.output import simulate_to_folder
+from hltp.data.simulate.presets import preset_config
 from hltp.demo.deploy import export_deployable, parity_lines
 from hltp.demo.options import DemoConfig
 from hltp.demo.steps import export_student, measure_models, write_report
@@ -51,7 +52,9 @@ from hltp.io import cached_json, claim_folder
 from hltp.plots.runs import PlotConfig, plot_runs
 from hltp.training.runs import TrainRequest, train_or_reuse
 
-# Small model sizes for a CPU demo; the defaults are the paper's (teacher 453 K, student 127 K).
+# Small model sizes for a CPU demo. The package defaults are full size but not the paper's student
+# (the default student has the one-shot decoder and every predictor the velocity anchor);
+# `--preset paper` is the paper's configuration (hltp/training/presets.py, docs/departures.md).
 DEMO_MODEL_OVERRIDES: dict[str, dict[str, int]] = {
     "teacher": {"temporal.embed": 16, "temporal.hidden": 32, "temporal.heads": 2, "spatial.channels": 16,
                 "spatial.heads": 2, "spatial.head_features": 8, "itransformer.d_model": 16,
@@ -76,7 +79,8 @@ def _simulate(cfg: DemoConfig, sim_dir: Path, log: Callable[[str], None]) -> Non
     if list(sim_dir.glob("trajectories-*.txt")) and list(sim_dir.glob("*.summary.json")):
         log(f"simulation: reusing {sim_dir}")
         return
-    sim_cfg = SimulationConfig(minutes=cfg.minutes, lanes=cfg.lanes, seed=cfg.seed)
+    values = {"minutes": cfg.minutes, "lanes": cfg.lanes, "seed": cfg.seed}
+    sim_cfg = preset_config(cfg.preset, **values) if cfg.preset else SimulationConfig(**values)
     path, _, summary = simulate_to_folder(sim_cfg, sim_dir, progress=cfg.progress)
     log(f"simulation: {summary['vehicles']:,} vehicles, {summary['rows']:,} rows -> {path}")
 
