@@ -26,6 +26,14 @@ that moment (through forward hooks on every submodule). It counts
   taken as a product with ``fasnn``'s real DFT basis (``fasnn.fourier.dft_basis``,
   recognised by value) counts as the real FFT of the same length, not as MACs.
 
+Counts are per sample: a product of two model constants (a weight and a
+buffer such as a one-hot maneuver code), which a batched pass makes once for
+the whole batch, is counted once per sample, as a sample run alone makes it
+(:mod:`hltp_energy.provenance`), so batch 1 and batch 256 give the same
+figures per sample. A spike operand's spiking module (the one that emitted
+it) and that module's steps are recorded per layer (``spike_source``,
+``source_steps``) for the quantized-ANN baseline.
+
 Not counted: bias additions, element-wise activations, normalisation,
 softmax, reductions and data movement. Spike detection is by value, so a
 float input that happens to hold only zeros and ones counts as spikes.
@@ -46,6 +54,8 @@ import torch
 from torch import Tensor, nn
 from torch.utils._python_dispatch import TorchDispatchMode
 
+from hltp_energy.provenance import Provenance
+
 aten = torch.ops.aten
 
 
@@ -65,11 +75,15 @@ class LayerCounts:
     fft_adds: int = 0              # real additions in FFTs
     effective_macs: int = 0        # MACs whose activation operand is non-zero (NeuroBench)
     recurrent_state_updates: int = 0  # LSTM/GRU hidden and cell elements rewritten per step
+    calls: int = 0                 # forward calls of a spiking-neuron module: its time steps
+    spike_source: str = ""         # the spiking module whose spikes this layer's products read
+    source_steps: int = 0          # that module's time steps (1 for spikes no neuron emitted)
 
     @property
     def activation_sparsity(self) -> float | None:
-        """Fraction of neuron outputs that are 0 (NeuroBench's activation sparsity), None without neurons."""
-        return 1.0 - self.output_spikes / self.neuron_updates if self.neuron_updates and self.fires else None
+        """Fraction of spiking-neuron outputs that are 0 (NeuroBench's activation sparsity), None
+        without spiking neurons. Leaky integrators are not counted: their output is a voltage."""
+        return 1.0 - self.output_spikes / self.spiking_updates if self.spiking_updates else None
 
     @property
     def fires(self) -> bool:
@@ -88,10 +102,18 @@ class LayerCounts:
         """Fraction of spike-operand elements that are 1, or None without spike inputs."""
         return self.input_spikes / self.spike_input_elements if self.spike_input_elements else None
 
-    def add(self, other: "LayerCounts") -> None:
+    @property
+    def spike_dense_macs(self) -> int:
+        """Dense MACs of the products on spike operands (what their SOPs replace)."""
+        return self.dense_macs - self.macs
+
+    def add(self, other: "LayerCounts", times: int = 1) -> None:
+        """Add ``times`` x the counts of ``other``; the first spike source named is kept."""
         for f in fields(self):
-            if f.name != "module":
-                setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+            if f.type in ("int", int):
+                setattr(self, f.name, getattr(self, f.name) + times * getattr(other, f.name))
+        if not self.spike_source:
+            self.spike_source, self.source_steps = other.spike_source, other.source_steps
 
 
 @dataclass
@@ -309,18 +331,29 @@ def _leading_size(arg: Any) -> int:
 
 
 class _Counter(TorchDispatchMode):
-    def __init__(self, layers: dict[str, LayerCounts], stack: list[str]):
+    def __init__(self, layers: dict[str, LayerCounts], stack: list[str], provenance: Provenance, samples: int):
         super().__init__()
         self.layers = layers
         self.stack = stack
+        self.provenance = provenance
+        self.samples = samples
 
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         kwargs = kwargs or {}
         counter = _COUNTERS.get(func)
         if counter is not None:
             with torch.utils._python_dispatch._disable_current_modes():
-                counter(self.layers[self.stack[-1]], args)
-        return func(*args, **kwargs)
+                counts = LayerCounts()
+                counter(counts, args)
+                if counts.spike_input_elements:
+                    counts.spike_source = self.provenance.source(args)
+                # A product of model constants (e.g. a weight and a one-hot maneuver code) is made
+                # once per batch here but once per sample when a sample runs alone: count it so.
+                shared = self.provenance.constant_product(args)
+                self.layers[self.stack[-1]].add(counts, times=self.samples if shared else 1)
+        out = func(*args, **kwargs)
+        self.provenance.record((args, kwargs), out)
+        return out
 
 
 def count_operations(model: nn.Module, *args: Any, samples: int | None = None, **kwargs: Any) -> OpCounts:
@@ -333,6 +366,9 @@ def count_operations(model: nn.Module, *args: Any, samples: int | None = None, *
     layers = {n: LayerCounts(module=type(m).__name__) for m, n in names.items()}
     stack = [""]
     handles = []
+    if samples is None:
+        samples = _leading_size(args[0]) if args else 1
+    provenance = Provenance([*model.parameters(), *model.buffers()])
 
     def push(module, _inputs):
         stack.append(names[module])
@@ -346,6 +382,8 @@ def count_operations(model: nn.Module, *args: Any, samples: int | None = None, *
             layers[names[module]].neuron_updates += out.numel()
             layers[names[module]].spiking_updates += out.numel()
             layers[names[module]].output_spikes += int(out.count_nonzero())
+            layers[names[module]].calls += 1
+            provenance.emit(names[module], out)
         elif is_integrator(module):
             layers[names[module]].neuron_updates += out.numel()
 
@@ -354,12 +392,13 @@ def count_operations(model: nn.Module, *args: Any, samples: int | None = None, *
             handles.append(module.register_forward_pre_hook(push))
             handles.append(module.register_forward_hook(pop))
     try:
-        with torch.no_grad(), _Counter(layers, stack):
+        with torch.no_grad(), _Counter(layers, stack, provenance, samples):
             model(*args, **kwargs)
     finally:
         for h in handles:
             h.remove()
-    if samples is None:
-        samples = _leading_size(args[0]) if args else 1
+    for layer in layers.values():
+        if layer.spike_input_elements:  # a spike train's steps; 1 for spikes no neuron emitted
+            layer.source_steps = layers[layer.spike_source].calls if layer.spike_source else 1
     touched = {n: c for n, c in layers.items() if any(getattr(c, f.name) for f in fields(c) if f.name != "module")}
     return OpCounts(samples=samples, layers=touched)
