@@ -21,12 +21,14 @@ def register(subparsers) -> None:
         description=(
             "Run the model of a run folder on samples of a prepared split and count, per layer, "
             "MACs, effective MACs, synaptic operations (spikes x fan-out), membrane updates, "
-            "activation sparsity, FFT operations and memory traffic (weight and state reads/writes); "
-            "price them with energy presets (Horowitz ISSCC 2014 45 nm fp32/fp16/int8, Loihi per "
-            "Davies et al. 2018) and a memory model (Horowitz's SRAM/DRAM access energies) as the SNN "
-            "estimate and the ANN-equivalent. Prints the model's row, the per-layer table and a "
-            "summary under NeuroBench's metric names, every energy in nJ per sample; --bench adds "
-            "latency figures."
+            "activation sparsity, FFT operations and memory traffic (weight and state reads/writes), "
+            "per sample (independent of the batch); price them with energy presets (Horowitz ISSCC 2014 "
+            "45 nm fp32/fp16/int8, Loihi per Davies et al. 2018) and a memory model (Horowitz's SRAM/DRAM "
+            "access energies) as the SNN estimate, its quantized-ANN baseline (ceil(log2(T+1))-bit "
+            "activations, arXiv 2409.08290) and the dense ANN-equivalent, compute + memory first and "
+            "compute only beside it. Prints the model's row, the per-layer table, each spike-reading "
+            "layer's spike rate against its break-even rate and a summary under NeuroBench's metric "
+            "names, every energy in nJ per sample; --bench adds latency figures. See docs/energy.md."
         ),
     )
     p.add_argument("run", metavar="RUN", help="run folder of 'hltp train' (or its checkpoint.pt)")
@@ -46,7 +48,8 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hltp_export.latency import benchmark, format_bench
-    from hltp_energy.report import EnergyConfig, estimate_energy, layer_table, markdown_table, summary_lines
+    from hltp_energy.report import (EnergyConfig, break_even_lines, estimate_energy, layer_table, markdown_table,
+                                    summary_lines)
     from hltp_export.runs import load_run
     from hltp_export.samples import data_batch
 
@@ -79,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     print(layer_table(report, preset=args.table_preset) + "\n")
     rates = ", ".join(f"{k} {v:.4f}" for k, v in report["firing_rate"].items()) or "none (no spiking layers)"
     print(f"firing rate per layer: {rates}")
+    print("\n".join(break_even_lines(report, preset=args.table_preset)))
     print("\n".join(summary_lines(report)))
     if bench_cfg is not None:
         print(format_bench({loaded.kind: report}))
