@@ -21,6 +21,7 @@ from .fourier import DFTState, dft_step, spectrum_features, voltage_spectrum
 from .functional import (IntegratorState, NeuronParams, NeuronState, RecurrentState, integrator_step,
                          leaky_step, recurrent_step)
 from .layer import FASNN, FASNNOutput, FASNNState, readout_features
+from .probe import membrane_probe
 from .neuron import AdaptiveLeaky
 from .readout import LeakyIntegrator, LeakyReadout
 from .recurrent import RecurrentFASNN, RecurrentOutput
@@ -39,6 +40,7 @@ __all__ = [
     "RecurrentState",
     "LeakyIntegrator",
     "LeakyReadout",
+    "membrane_probe",
     "IntegratorState",
     "integrator_step",
     "recurrent_step",
