@@ -59,6 +59,9 @@ from hltp_energy.provenance import Provenance
 aten = torch.ops.aten
 
 
+_NOT_SUMMED = ("calls", "source_steps")
+
+
 @dataclass
 class LayerCounts:
     """Operation counts of one layer (summed over the whole batch)."""
@@ -108,9 +111,10 @@ class LayerCounts:
         return self.dense_macs - self.macs
 
     def add(self, other: "LayerCounts", times: int = 1) -> None:
-        """Add ``times`` x the counts of ``other``; the first spike source named is kept."""
+        """Add ``times`` x the counts of ``other``; the first spike source named is kept (steps and
+        calls belong to one module: they are not summed)."""
         for f in fields(self):
-            if f.type in ("int", int):
+            if f.type in ("int", int) and f.name not in _NOT_SUMMED:
                 setattr(self, f.name, getattr(self, f.name) + times * getattr(other, f.name))
         if not self.spike_source:
             self.spike_source, self.source_steps = other.spike_source, other.source_steps
