@@ -58,6 +58,10 @@ from hltp_energy.qann import (activation_bits, break_even_rate, qann_energy_pj, 
                               qann_memory_energy_pj)
 
 
+# Bumped whenever the report's keys or figures change, so caches of older reports are measured again.
+REPORT_VERSION = 2
+
+
 @dataclass
 class EnergyConfig:
     presets: tuple[str, ...] = ("fp32", "fp16", "int8", "loihi")

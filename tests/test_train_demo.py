@@ -40,6 +40,12 @@ def test_demo_writes_the_whole_product_and_reruns_from_cache(tmp_path, capsys):
     for m in (*MODELS, "cv"):
         assert f"| {m} | " in report and f"{reports[m]['rmse_avg_m']:.3f}" in report
     assert "[student.onnx](student.onnx)" in report and "[energy_cslstm.json](energy_cslstm.json)" in report
+    # Energy with memory leads, compute only and the quantized-ANN baseline beside it.
+    assert "| energy + memory fp32 (nJ) | energy + memory loihi (nJ) | compute only fp32 (nJ) |" in report
+    spiking = json.loads((out / "energy_student_spiking.json").read_text())
+    row = next(line for line in report.splitlines() if line.startswith("| student_spiking | "))
+    for key, preset in (("total_energy_pj", "loihi"), ("energy_pj", "fp32"), ("qann_total_energy_pj", "loihi")):
+        assert f"| {spiking[key][preset] / 1e3:,.1f} |" in row
     assert "student_spiking" in first  # the spike-driven student
     ckpt = (out / "student" / "checkpoint.pt").read_bytes()
     onnx = (out / "student.onnx").stat().st_mtime_ns

@@ -20,6 +20,7 @@ from hltp_export.samples import data_batch
 
 VERIFY_SAMPLES = 64
 PRESET = "fp32"
+ENERGY_PRESETS = ("fp32", "loihi")  # REPORT.md's memory-inclusive columns
 
 
 def export_student(run: Path, data: Path, out: Path, log: Callable[[str], None]) -> dict[str, dict]:
@@ -60,8 +61,10 @@ def measure_models(runs: dict[str, Path], data: Path, out: Path, cfg: MeasureCon
         onnx = out / f"{name}.onnx"
         results[name] = measure_run(run, data, *files, cfg, onnx_path=onnx if onnx.exists() else None)
         backend, ms = latency_ms(results[name][1])
+        energy = results[name][0]
         log(f"energy and latency {name}: {'done, reusing' if done else 'measured'} "
-            f"({results[name][0]['energy_pj'][PRESET] / 1e3:.1f} nJ {PRESET}, {ms:.2f} ms {backend})")
+            f"({energy['total_energy_pj'][PRESET] / 1e3:.1f} nJ {PRESET} with memory, "
+            f"{energy['energy_pj'][PRESET] / 1e3:.1f} compute only; {ms:.2f} ms {backend})")
     return results
 
 
@@ -73,23 +76,30 @@ def _rmse_cells(report: dict, cv: dict) -> list[str]:
 
 def write_report(out: Path, evals: dict[str, dict], measured: dict[str, tuple[dict, dict]],
                  files: list[Path], note: str) -> Path:
-    """``REPORT.md``: one table (params, MACs, SOPs, energy, latency, RMSE at 1-5 s), then every file."""
+    """``REPORT.md``: one table (params, MACs, SOPs, energy with memory and compute only, the quantized-ANN
+    baseline's, latency, RMSE at 1-5 s), then every file."""
     cv = evals["cv"]
-    head = ["model", "params", "MACs/sample", "SOPs/sample", f"energy {PRESET} (nJ)", "latency b=1 (ms)",
+    energy_head = [f"energy + memory {p} (nJ)" for p in ENERGY_PRESETS] + [
+        f"compute only {PRESET} (nJ)", *(f"QANN + memory {p} (nJ)" for p in ENERGY_PRESETS)]
+    head = ["model", "params", "MACs/sample", "SOPs/sample", *energy_head, "latency b=1 (ms)",
             "1 s", "2 s", "3 s", "4 s", "5 s", "avg", "beats CV"]
     lines = ["# HLTP++ demo report", "", note, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, report in evals.items():
         if name in measured:
             energy, bench = measured[name]
             backend, ms = latency_ms(bench)
+            nj = [energy["total_energy_pj"][p] for p in ENERGY_PRESETS] + [energy["energy_pj"][PRESET]] + [
+                energy["qann_total_energy_pj"][p] for p in ENERGY_PRESETS]
             cost = [f"{energy['params']:,}", f"{energy['macs_per_sample']:,.0f}", f"{energy['sops_per_sample']:,.0f}",
-                    f"{energy['energy_pj'][PRESET] / 1e3:,.1f}", f"{ms:.3f} ({backend})"]
+                    *(f"{v / 1e3:,.1f}" for v in nj), f"{ms:.3f} ({backend})"]
         else:  # constant velocity: no network
-            cost = ["0", "-", "-", "-", "-"]
+            cost = ["0", "-", "-", *("-" for _ in energy_head), "-"]
         lines.append("| " + " | ".join([name, *cost, *_rmse_cells(report, cv)]) + " |")
     lines += ["", f"RMSE in m on the most likely predicted maneuver, {cv['samples']:,} of {cv['split_samples']:,} "
-              "test samples (the same for every model). Energy prices arithmetic only (`hltp energy`); latency is "
-              "the median batch-1 call on this machine (`hltp bench`).", "", "## Files", ""]
+              "test samples (the same for every model). Energy per sample (`hltp energy`, docs/energy.md): "
+              "arithmetic plus weight and state memory traffic first, arithmetic only beside it; QANN is the "
+              "same architecture with ceil(log2(T+1))-bit activations once per window, priced the same way; "
+              "latency is the median batch-1 call on this machine (`hltp bench`).", "", "## Files", ""]
     lines += [f"- [{p.relative_to(out)}]({p.relative_to(out)})" for p in files if p.exists()]
     path = out / "REPORT.md"
     atomic_write_text(path, "\n".join(lines) + "\n")

@@ -17,7 +17,7 @@ from hltp.training import checkpoint as ck
 from hltp.experiments.budget import MeasureConfig
 from hltp.io import atomic_write_json
 from hltp_export.latency import BenchConfig, benchmark
-from hltp_energy.report import EnergyConfig, estimate_energy
+from hltp_energy.report import REPORT_VERSION, EnergyConfig, estimate_energy
 from hltp_export.runs import load_run
 from hltp_export.samples import data_batch
 
@@ -29,7 +29,7 @@ def checkpoint_stamp(run: str | Path) -> dict[str, int]:
 
 
 def _stamp(run: Path, cfg: MeasureConfig) -> dict[str, Any]:
-    return {**checkpoint_stamp(run), "settings": json.loads(json.dumps(asdict(cfg)))}
+    return {**checkpoint_stamp(run), "settings": json.loads(json.dumps(asdict(cfg))), "energy_report": REPORT_VERSION}
 
 
 def is_measured(run: str | Path, energy_json: Path, bench_json: Path, cfg: MeasureConfig) -> bool:
