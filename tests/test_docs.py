@@ -40,6 +40,9 @@ STATED = {
     "experiments.md": lambda s: (s["tiny"].train_overrides("student")[:2]
                                  == ["train.max_train_samples=48", "train.max_val_samples=16"]
                                  and (s["paper"].epochs, s["paper"].batch_size, s["paper"].seeds) == (10, 256, 3)),
+    "energy.md": lambda s: ((s["be"]["steps"], s["be"]["bits"]) == (8, 4)
+                            and round(s["be"]["rate_with_memory"]["loihi"], 4) == 0.0456
+                            and s["report"]["total_energy_pj"]["fp32"] > s["report"]["energy_pj"]["fp32"]),
     # After the 8th step the streaming graph's prediction is the sequence model's.
     "deployment.md": lambda s: s["traj"].shape == (1, 6, 25, 5) and _close(s["traj"], s["student"], s["sample"]),
 }
