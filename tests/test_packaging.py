@@ -25,7 +25,7 @@ def test_import_fasnn_does_not_import_the_application() -> None:
 
 def test_fasnn_sources_import_only_their_dependencies() -> None:
     allowed = {"torch", "snntorch", "numpy", "fasnn", "__future__", "math", "typing",
-               "dataclasses", "functools", "collections", "warnings", "enum"}
+               "dataclasses", "functools", "collections", "warnings", "enum", "contextlib"}
     for path in (REPO / "fasnn").glob("*.py"):
         for line in path.read_text().splitlines():
             words = line.split()
