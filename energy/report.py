@@ -287,8 +287,9 @@ def break_even_lines(report: dict[str, Any], preset: str = "fp32") -> list[str]:
     for name, b in report["break_even"].items():
         be, be_c = b["rate_with_memory"][preset], b["rate_compute_only"][preset]
         verdict = "SNN cheaper" if b["spike_rate"] < be else f"SNN dearer, {b['spike_rate'] / be:.1f}x the rate"
-        lines.append(f"  {name}: spikes of {b['source'] or 'no neuron (a binary input)'} over {b['steps']} steps "
-                     f"({b['bits']}-bit QANN activations): rate {b['spike_rate']:.4f} vs break-even "
+        origin = (f"spikes of {b['source']} over {b['steps']} steps" if b["source"]
+                  else "a binary input no neuron emitted (1 step)")
+        lines.append(f"  {name}: {origin} ({b['bits']}-bit QANN activations): rate {b['spike_rate']:.4f} vs break-even "
                      f"{be:.4f} ({be_c:.4f}): {verdict}")
     return lines
 
