@@ -49,6 +49,9 @@ def test_energy_report_keys_and_arithmetic(student_run, tmp_path: Path, capsys) 
     assert printed.startswith("| Model | Params (K) |")
     assert "| Layer | Module | Size | MACs |" in printed and "| snn.synapse | Linear | 160->12 |" in printed
     assert "Weight reads" in printed and "State R/W" in printed and "NeuroBench (per sample)" in printed
+    # Compute + memory leads the model's row; the quantized-ANN baseline and the break-even rate are printed.
+    assert "| Firing rate | Energy + memory fp32 (nJ) | compute only fp32 (nJ) | QANN + memory fp32 (nJ) |" in printed
+    assert "break-even spike rate: no layer reads spikes" in printed
     r = json.loads(out.read_text())
     assert r["threads"]["torch"] == 1
     for key in ("params", "macs_per_sample", "sops_per_sample", "energy_pj", "ann_energy_pj", "firing_rate"):
@@ -68,6 +71,11 @@ def test_energy_report_keys_and_arithmetic(student_run, tmp_path: Path, capsys) 
         assert r["total_energy_pj"][p] == pytest.approx(r["energy_pj"][p] + r["memory_energy_pj"][p], rel=1e-5)
     assert r["weight_reads_per_sample"] == pytest.approx(r["macs_per_sample"] + r["sops_per_sample"])
     assert r["neurobench"]["membrane_updates"] == r["neuron_updates_per_sample"]
+    for p in ("fp32", "loihi"):
+        assert r["qann_total_energy_pj"][p] == pytest.approx(r["qann_energy_pj"][p] + r["qann_memory_energy_pj"][p],
+                                                             rel=1e-5)
+    # The features student's spikes feed no synapse, and its LSTM decoder reads the codes with the encoding.
+    assert r["break_even"] == {}
 
 
 def test_energy_user_errors(student_run, tmp_path: Path, capsys) -> None:
