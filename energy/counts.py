@@ -26,13 +26,10 @@ that moment (through forward hooks on every submodule). It counts
   taken as a product with ``fasnn``'s real DFT basis (``fasnn.fourier.dft_basis``,
   recognised by value) counts as the real FFT of the same length, not as MACs.
 
-Counts are per sample: a product of two model constants (a weight and a
-buffer such as a one-hot maneuver code), which a batched pass makes once for
-the whole batch, is counted once per sample, as a sample run alone makes it
-(:mod:`hltp_energy.provenance`), so batch 1 and batch 256 give the same
-figures per sample. A spike operand's spiking module (the one that emitted
-it) and that module's steps are recorded per layer (``spike_source``,
-``source_steps``) for the quantized-ANN baseline.
+Per sample, whatever the batch: a product of two model constants (e.g. a
+one-hot maneuver code) counts once per sample (:mod:`hltp_energy.provenance`).
+Each layer records which spiking module emitted its spike operands and that
+module's steps (``spike_source``, ``source_steps``), for :mod:`hltp_energy.qann`.
 
 Not counted: bias additions, element-wise activations, normalisation,
 softmax, reductions and data movement. Spike detection is by value, so a
@@ -57,7 +54,6 @@ from torch.utils._python_dispatch import TorchDispatchMode
 from hltp_energy.provenance import Provenance
 
 aten = torch.ops.aten
-
 
 _NOT_SUMMED = ("calls", "source_steps")
 
@@ -111,8 +107,7 @@ class LayerCounts:
         return self.dense_macs - self.macs
 
     def add(self, other: "LayerCounts", times: int = 1) -> None:
-        """Add ``times`` x the counts of ``other``; the first spike source named is kept (steps and
-        calls belong to one module: they are not summed)."""
+        """Add ``times`` x the counts of ``other`` (not steps nor calls); keep the first spike source."""
         for f in fields(self):
             if f.type in ("int", int) and f.name not in _NOT_SUMMED:
                 setattr(self, f.name, getattr(self, f.name) + times * getattr(other, f.name))
