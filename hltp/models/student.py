@@ -43,12 +43,14 @@ import fasnn
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from hltp.config import Size
 from hltp.data.batch import AGENTS, TrajBatch
 from hltp.models.decoder import DecoderConfig, MultimodalDecoder, last_step
 from hltp.models.output import Prediction
 from hltp.models.predictor_config import PredictorConfig
 from hltp.models.summary import count_parameters
 from hltp.models.visual_pooling import pooled_visual
+from hltp.runtime.precision import run_recurrent
 
 VISUAL_FEATURES = 4
 ENCODING_SLOPE = 0.1  # negative slope of the encoding's leaky ReLU
@@ -58,15 +60,15 @@ ENCODING_SLOPE = 0.1  # negative slope of the encoding's leaky ReLU
 class StudentConfig(PredictorConfig):
     """:class:`~hltp.models.predictor_config.PredictorConfig` plus the spiking encoder."""
 
-    hist_steps: int = 8
+    hist_steps: Size = 8
     neuron: Literal["fasnn", "recurrent"] = "fasnn"  # ablation D: "recurrent"
     readout: Literal["features", "spikes"] = "features"  # what leaves the FA-SNN (see module docstring)
     adaptive_threshold: bool = True                  # SNN / A-SNN / F-SNN / FA-SNN
     fourier: bool = True
     spectrum: Literal["paper", "power"] = "paper"
-    hidden: int = 128            # H, spiking neurons
-    recurrent_hidden: int = 96   # GRU size of the recurrent student (ablation D)
-    encoding: int = 64           # E
+    hidden: Size = 128           # H, spiking neurons
+    recurrent_hidden: Size = 96  # GRU size of the recurrent student (ablation D)
+    encoding: Size = 64          # E
     # The FA-SNN neuron's constants (U0, eta, dt, rest, surrogate w_g and s, threshold floor):
     # the paper's by default; e.g. --set model.neuron_config.w_g=0.25 ablates the surrogate width.
     neuron_config: fasnn.NeuronConfig = field(default_factory=fasnn.NeuronConfig)
@@ -120,7 +122,7 @@ class Student(nn.Module):
         b, a, t, f = visual.shape
         seq = visual.permute(2, 0, 1, 3).reshape(t, b, a * f)  # (T, B, F)
         if self.cfg.neuron == "recurrent":
-            _, last = self.rnn(seq)  # (1, B, H_r)
+            _, last = run_recurrent(self.rnn, seq)  # (1, B, H_r)
             return self.head(last[0])
         out = self.snn(seq)
         if self.cfg.readout == "features":
