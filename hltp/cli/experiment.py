@@ -6,10 +6,11 @@ import argparse
 import time
 
 from hltp.errors import UserError
-from hltp.experiments import EXPERIMENTS
+from hltp.experiments import EXPERIMENTS, NOT_IN_ALL
 from hltp.experiments.budget import BUDGETS, get_budget
 from hltp.cli.args import (add_config_argument, add_data_argument, add_device_argument, add_out_argument,
                            add_progress_argument, add_threads_argument)
+from hltp.training.presets import PRESETS
 
 # The experiment runner (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.
@@ -28,14 +29,21 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("name", choices=[*EXPERIMENTS, "all"], metavar="NAME",
-                   help=f"one of {', '.join(EXPERIMENTS)}, or all")
+                   help=f"one of {', '.join(EXPERIMENTS)}, or all (every one but {', '.join(NOT_IN_ALL)})")
     add_data_argument(p)
     add_out_argument(p, folder=True, metavar="DIR", help="experiment folder (runs, evaluations, tables)")
     p.add_argument("--budget", default="cpu", choices=list(BUDGETS),
                    help="tiny: seconds (a smoke test); cpu: the paper's model sizes on a subset, for a CPU; "
-                        "paper: the paper's recipe (default: cpu)")
+                        "paper: all samples, batch 256, lr 1e-3 to 1e-5, 10 epochs, 3 seeds (default: cpu)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="train seeds 0..N-1 (default: the budget's, 2 for tiny and cpu, 3 for paper)")
+    p.add_argument("--preset", default=None, choices=list(PRESETS),
+                   help="train every run with this preset ('paper': the paper's configuration, see "
+                        "'hltp config show student --preset paper'); it then sets batch size and learning "
+                        "rates, the budget how much is trained. The comparison always uses 'paper'")
+    p.add_argument("--with-anchor", action="store_true",
+                   help="comparison: add every learned model again with the velocity anchor on, as extra rows "
+                        "(with the anchor's effect on each)")
     add_config_argument(p, help="TOML applied to every training run (e.g. [train] device); the budget sets "
                         "epochs, batch size, lr and sample counts")
     add_device_argument(p)
@@ -54,9 +62,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seeds must be at least 1, got {seeds}")
     start = time.perf_counter()
     runner = Runner(args.data, args.out, budget, tuple(range(seeds)), config_file=args.config,
-                    device=args.device, progress=args.progress)
+                    device=args.device, preset=args.preset, with_anchor=args.with_anchor, progress=args.progress)
     argv = ["hltp", "experiment", args.name, "--data", args.data, "--out", args.out, "--budget", args.budget,
             "--seeds", str(seeds)]  # the canonical form of this command, recorded in NAME.md/json
+    argv += ["--preset", args.preset] if args.preset else []
+    argv += ["--with-anchor"] if args.with_anchor else []
     argv += ["--config", args.config] if args.config else []
     argv += ["--device", args.device] if args.device else []
     for result, files in run_experiment(args.name, runner, argv):

@@ -8,6 +8,7 @@ import os
 from hltp.cli.args import (MODEL_KINDS, add_config_argument, add_data_argument, add_device_argument,
                            add_out_argument, add_precision_argument, add_progress_argument, add_set_argument,
                            add_threads_argument)
+from hltp.training.presets import PRESETS
 
 # The training stack (torch) is imported inside run(), not here, so that `hltp --help` does
 # not import torch.
@@ -18,8 +19,9 @@ def register(subparsers) -> None:
         "train",
         help="train a teacher, a student (with KDM) or the CS-LSTM baseline",
         description=(
-            "Train with the paper's recipe (Adam, CosineAnnealingWarmRestarts from 1e-3 to 1e-5, "
-            "batch 256). Writes RUN/config.json, RUN/metrics.csv and RUN/checkpoint.pt "
+            "Train with Adam, the rate cosine-annealed from 1e-3 to 1e-5 over the run (no restart "
+            "unless train.restart_epochs=N: back to 1e-3 every N epochs), batch 256; --preset paper "
+            "for the paper's configuration (docs/departures.md). Writes RUN/config.json, RUN/metrics.csv and RUN/checkpoint.pt "
             "(atomically, every epoch); --resume continues a killed run exactly. Under "
             "'torchrun --nproc-per-node N' it trains with DistributedDataParallel."
         ),
@@ -33,11 +35,21 @@ def register(subparsers) -> None:
                    help="train a student alone, without distillation (the paper's HLTP++(SM))")
     add_config_argument(p, help="TOML with [train], [model] and [objective] tables over the defaults")
     add_set_argument(p, help="override one config value, e.g. train.lr=3e-4 or model.hidden=32 (repeatable)")
+    p.add_argument("--preset", choices=list(PRESETS),
+                   help="a named configuration under --config and --set: 'paper' is the paper's "
+                        "(no velocity anchor, LSTM decoder, its loss form and schedule; "
+                        "'hltp config show KIND --preset paper' lists each value and its source)")
     p.add_argument("--epochs", type=int, help="number of epochs (default 10)")
     p.add_argument("--batch-size", type=int, help="global batch size (default 256)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     add_device_argument(p)
     add_precision_argument(p, default=None)
+    p.add_argument("--init", metavar="RUN",
+                   help="start from the model weights of RUN, a run of the same kind (e.g. "
+                        "pretrained on simulated traffic, then fine-tuned here); recorded in the config")
+    p.add_argument("--freeze", metavar="MODULES",
+                   help="with --init: comma-separated model modules to keep at RUN's weights "
+                        "(e.g. 'temporal,spatial' of a teacher; 'hltp params' lists them)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
     add_progress_argument(p, default=None, help="progress bars (default: train.progress, on); in a file or log one line "
@@ -54,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
         config_file=args.config, overrides=args.overrides, epochs=args.epochs,
         batch_size=args.batch_size, seed=args.seed, device=args.device, resume=args.resume,
         progress=args.progress,
-        threads=args.threads, precision=args.precision,
+        threads=args.threads, precision=args.precision, preset=args.preset, init=args.init,
+        freeze=tuple(m.strip() for m in (args.freeze or "").split(",") if m.strip()),
     ))
     if history and os.environ.get("RANK", "0") == "0":
         last = history[-1]
