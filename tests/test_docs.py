@@ -42,6 +42,9 @@ STATED = {
     "experiments.md": lambda s: (s["tiny"].train_overrides("student")[:2]
                                  == ["train.max_train_samples=48", "train.max_val_samples=16"]
                                  and (s["paper"].epochs, s["paper"].batch_size, s["paper"].seeds) == (10, 256, 3)),
+    "energy.md": lambda s: ((s["be"]["steps"], s["be"]["bits"]) == (8, 4)
+                            and round(s["be"]["rate_with_memory"]["loihi"], 4) == 0.0456
+                            and s["report"]["total_energy_pj"]["fp32"] > s["report"]["energy_pj"]["fp32"]),
     # The paper's student: no anchor, the LSTM decoder, the summed NLL, restarts; the defaults keep theirs.
     "departures.md": lambda s: ((s["model"].velocity_anchor, s["model"].decoder.kind, s["objective"].loss.traj_nll,
                                  s["train"].restart_epochs, s["train"].batch_size) == (False, "lstm", "paper", 1, 256)
