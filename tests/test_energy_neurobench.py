@@ -25,6 +25,7 @@ STUDENTS = {
     "spikes-spiking": dict(readout="spikes", decoder=DecoderConfig(hidden=8, kind="spiking")),
     "snn-no-fourier": dict(readout="spikes", fourier=False, adaptive_threshold=False,
                            decoder=DecoderConfig(hidden=8, kind="spiking")),
+    "deployable": dict(neuromorphic=True),
 }
 
 
