@@ -6,6 +6,7 @@ import argparse
 
 from hltp.cli.args import MODEL_KINDS, add_config_argument, add_set_argument
 from hltp.config import to_dict, to_toml
+from hltp.training.presets import PRESETS, describe, preset_overrides
 from hltp.training.run_config import SECTIONS, resolve_run
 
 # The model and objective registries (torch) are imported inside run(), not here, so that
@@ -17,7 +18,8 @@ def register(subparsers) -> None:
         "config",
         help="print the resolved training config of a model as TOML",
         description="Print the [train], [model] and [objective] tables that 'hltp train KIND' "
-                    "would use: the defaults, a --config file over them, then --set overrides. "
+                    "would use: the defaults, a --preset over them, a --config file, then --set "
+                    "overrides. "
                     "The output is a valid --config file; every run also writes its own as "
                     "RUN/config.toml.",
     )
@@ -25,6 +27,9 @@ def register(subparsers) -> None:
     show = sub.add_parser("show", help="print the resolved config as TOML",
                           description="Print the resolved config of KIND as TOML.")
     show.add_argument("kind", choices=MODEL_KINDS, help="which model")
+    show.add_argument("--preset", choices=list(PRESETS),
+                      help="a named configuration over the defaults ('paper': the paper's; each of its "
+                           "values is printed with its source, or the choice made where the paper is silent)")
     add_config_argument(show, help="TOML with [train], [model], [objective] tables")
     add_set_argument(show, help="override one value, e.g. model.hidden=32 (repeatable)")
     show.set_defaults(func=run)
@@ -33,7 +38,12 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from hltp.training.runs import DEFAULT_REGISTRY
 
-    configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides)
+    configs = resolve_run(DEFAULT_REGISTRY, args.kind, args.config, args.overrides,
+                          base=preset_overrides(args.preset, args.kind))
     tables = {name: to_dict(cfg) for name, cfg in zip(SECTIONS, configs)}
-    print(f"# hltp train {args.kind}: defaults < --config < --set\n" + to_toml(tables), end="")
+    head = [f"# hltp train {args.kind}: defaults < --preset < --config < --set"]
+    if args.preset:
+        head += [f"# --preset {args.preset}: each value, then [paper] with the paper's words or "
+                 "[our choice] where the paper is silent:", *describe(args.preset, args.kind)]
+    print("\n".join(head) + "\n" + to_toml(tables), end="")
     return 0

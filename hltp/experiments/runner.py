@@ -9,8 +9,14 @@ An experiment folder ``OUT`` holds::
 
 Runs are shared between experiments by their :class:`RunSpec` name, so ``all``
 trains the teacher once for the comparison, the complexity table and the KDM
-curves. A finished run is reported as done and reused, a killed one resumed,
-and a run folder made by another command is refused (never silently mixed in).
+curves. A finished run is reported as done and reused, a killed one resumed, and a
+run folder made by another command is refused (never silently mixed in).
+
+A folder has a preset (``hltp experiment --preset paper``: every run under it) or
+none; a spec that names another preset than its folder's (the comparison's runs are
+always the paper's) trains in ``OUT/runs/NAME_PRESET/``. Under a preset, the preset
+sets the recipe (batch size, learning rates, schedule) and the budget only how much is
+trained (epochs, samples, at ``tiny`` the toy model sizes).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from hltp.training import checkpoint as ck
 from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import Budget
 from hltp.io import cached_json, claim_folder
+from hltp.training.presets import check_preset, pinned_keys
 from hltp.training.runs import TrainRequest, open_data, train_argv, train_or_reuse
 
 
@@ -37,6 +44,9 @@ class RunSpec:
     overrides: tuple[str, ...] = ()  # --set items beyond the budget's
     teacher: "RunSpec | None" = None  # a distilled student's teacher run
     alone: bool = False             # a student trained without a teacher (--no-teacher)
+    preset: str | None = None       # --preset of this run (and its teacher's); None: the folder's
+    data: str | None = None         # trained on this prepared folder instead of the runner's
+    init: "RunSpec | None" = None   # fine-tuned from this run's weights (--init)
 
 
 @dataclass
@@ -47,6 +57,8 @@ class Runner:
     seeds: tuple[int, ...]
     config_file: str | None = None
     device: str | None = None
+    preset: str | None = None       # every run's --preset unless its spec names one
+    with_anchor: bool = False       # the comparison adds every model anchored (--with-anchor)
     progress: bool = False
     log: Callable[[str], None] = print
     commands: list[dict[str, Any]] = field(default_factory=list)
@@ -54,6 +66,7 @@ class Runner:
 
     def __post_init__(self) -> None:
         self.data, self.out = Path(self.data), Path(self.out)
+        check_preset(self.preset)
         manifest = open_data(self.data).manifest
         self.data_hash = manifest["hash"]
         self.manifest = manifest
@@ -61,40 +74,59 @@ class Runner:
         self._check_folder()
 
     def _check_folder(self) -> None:
-        claim_folder(self.out, "experiment.json", {"budget": asdict(self.budget), "data_hash": self.data_hash},
-                     "an experiment", lambda was: f"budget {was['budget']['name']!r} on data {was['data_hash']}")
+        settings = {"budget": asdict(self.budget), "data_hash": self.data_hash}
+        if self.preset:  # absent without one, so folders written before presets still match
+            settings["preset"] = self.preset
+        claim_folder(self.out, "experiment.json", settings, "an experiment",
+                     lambda was: f"budget {was['budget']['name']!r}"
+                                 + (f" with --preset {was['preset']}" if was.get("preset") else " with no --preset")
+                                 + f" on data {was['data_hash']}")
 
     def start_experiment(self) -> None:
         self.commands, self._done = [], set()
 
     # --- training -------------------------------------------------------------------------
+    def preset_of(self, spec: RunSpec) -> str | None:
+        return spec.preset or self.preset
+
+    def folder_name(self, spec: RunSpec) -> str:
+        """``spec.name``, with ``_PRESET`` where the spec's preset is not this folder's."""
+        preset = self.preset_of(spec)
+        return spec.name if preset == self.preset else f"{spec.name}_{preset}"
+
     def run_dir(self, spec: RunSpec, seed: int) -> Path:
-        return self.out / "runs" / spec.name / f"seed{seed}"
+        return self.out / "runs" / self.folder_name(spec) / f"seed{seed}"
 
     def train_request(self, spec: RunSpec, seed: int) -> TrainRequest:
-        """The training run of ``spec`` at ``seed`` under this budget."""
-        b = self.budget
+        """The training run of ``spec`` at ``seed`` under this budget (and preset: its recipe,
+        batch size and learning rates, replaces the budget's)."""
+        b, preset = self.budget, self.preset_of(spec)
+        recipe = {k for k in pinned_keys(preset, spec.kind) if k.startswith("train.") and k != "train.epochs"}
         teacher = self.run_dir(spec.teacher, seed) if spec.teacher is not None else None
-        return TrainRequest(kind=spec.kind, data=str(self.data), out=str(self.run_dir(spec, seed)),
+        budget_items = [i for i in b.train_overrides(spec.kind) if i.split("=", 1)[0] not in recipe]
+        init = self.run_dir(spec.init, seed) if spec.init is not None else None
+        return TrainRequest(kind=spec.kind, data=spec.data or str(self.data), out=str(self.run_dir(spec, seed)),
                             teacher=str(teacher) if teacher else None, alone=spec.alone,
                             config_file=self.config_file, device=self.device, epochs=b.epochs,
-                            batch_size=b.batch_size, seed=seed,
-                            overrides=[*b.train_overrides(spec.kind), *spec.overrides,
-                                       f"train.progress={self.progress}"])
+                            batch_size=None if "train.batch_size" in recipe else b.batch_size, seed=seed,
+                            preset=preset, init=str(init) if init else None,
+                            overrides=[*budget_items, *spec.overrides, f"train.progress={self.progress}"])
 
     def train(self, spec: RunSpec, seed: int) -> Path:
         """Train ``spec`` at ``seed`` (its teacher first), or reuse or resume it; its run folder."""
         run = self.run_dir(spec, seed)
-        if (spec.name, seed) in self._done:
+        if (self.folder_name(spec), seed) in self._done:
             return run
-        if spec.teacher is not None:
-            self.train(spec.teacher, seed)
+        for before in (spec.teacher, spec.init):
+            if before is not None:
+                self.train(before, seed)
         req = self.train_request(spec, seed)
-        status = train_or_reuse(req, label=f"{spec.name} seed {seed}", log=self.log, record="experiment_run.json")
-        self.commands.append({"run": spec.name, "seed": seed, "status": status,
+        status = train_or_reuse(req, label=f"{self.folder_name(spec)} seed {seed}", log=self.log,
+                                record="experiment_run.json")
+        self.commands.append({"run": self.folder_name(spec), "seed": seed, "status": status,
                               "command": shlex.join(train_argv(req)),
                               "config": json.loads((run / ck.CONFIG_NAME).read_text())})
-        self._done.add((spec.name, seed))
+        self._done.add((self.folder_name(spec), seed))
         return run
 
     # --- evaluation -----------------------------------------------------------------------
@@ -114,7 +146,7 @@ class Runner:
         suffix = (f"-missing{missing_s:g}" if missing_s else "") + ("-h" if half_history else "")
         epoch = json.loads((run / ck.CONFIG_NAME).read_text()).get("train", {}).get("epochs")
         request = {"run": str(run), "epochs": epoch, "data": self.data_hash, "eval": asdict(cfg) | {"progress": None}}
-        return self._cached(f"{spec.name}-seed{seed}{suffix}", request,
+        return self._cached(f"{self.folder_name(spec)}-seed{seed}{suffix}", request,
                             lambda: evaluate_run(run, self.data, cfg))
 
     def evaluate_cv(self, *, missing_s: float | None = None) -> dict:
@@ -129,7 +161,7 @@ class Runner:
 
     def record(self) -> dict[str, Any]:
         """What NAME.json records about how its numbers were made."""
-        return {"budget": asdict(self.budget), "seeds": list(self.seeds),
+        return {"budget": asdict(self.budget), "preset": self.preset, "seeds": list(self.seeds),
                 "data": {"dir": str(self.data.resolve()), "hash": self.data_hash,
                          "splits": {k: v.get("samples") for k, v in self.manifest.get("splits", {}).items()}},
                 "eval": asdict(self.eval_config()) | {"progress": None},

@@ -1,8 +1,8 @@
-"""The resolved configuration of a training run: defaults < TOML < ``--set`` < flags.
+"""The resolved configuration of a training run: defaults < preset < TOML < ``--set`` < flags.
 
 A run is ``kind`` (teacher, student, cslstm) plus three tables: ``[train]``
-(:class:`TrainConfig`, the paper's recipe by default), ``[model]`` (the model
-registry's ``default_config(kind)``) and ``[objective]`` (its
+(:class:`TrainConfig`: Adam, batch 256, lr 1e-3 -> 1e-5 as the paper states),
+``[model]`` (the model registry's ``default_config(kind)``) and ``[objective]`` (its
 ``default_objective_config(kind)``: losses, KDM), each resolved by
 :func:`hltp.config.resolve`. The resolved result, with the dataset's manifest hash
 and the teacher run, is saved as ``RUN/config.json`` and inside every checkpoint.
@@ -54,9 +54,11 @@ def stored_path(stored: str | None, run_dir: str | Path) -> str | None:
 class TrainConfig:
     epochs: Size = 10
     batch_size: Size = 256         # global batch, split evenly over DDP ranks
-    lr: Rate = 1e-3                # Adam, annealed by CosineAnnealingWarmRestarts ...
+    lr: Rate = 1e-3                # Adam, cosine-annealed per step (CosineAnnealingWarmRestarts) ...
     lr_min: NonNegative = 1e-5     # ... down to this (the paper: 1e-3 -> 1e-5)
-    restart_epochs: Count = 0      # restart period T_0 in epochs; 0 = one cosine over all epochs
+    # Warm-restart period T_0 in epochs: the rate returns to lr every N epochs. 0 (the default)
+    # is one cosine over the whole run, no restart; --preset paper restarts every epoch.
+    restart_epochs: Count = 0
     weight_decay: NonNegative = 0.0
     grad_clip: NonNegative = 10.0  # max gradient norm (CS-LSTM's 10); 0 disables
     seed: Seed = 0
@@ -73,6 +75,7 @@ class TrainConfig:
     # DDP: CS-LSTM's MSE pre-training epochs leave the maneuver heads without gradients, so
     # unused-parameter detection is on by default (one graph walk per step, cheap at these sizes).
     find_unused_parameters: bool = True
+    mirror: bool = False           # mirror each training sample left/right with p = 1/2 (hltp.data.mirror)
 
 
 def _read_toml(path: str | Path) -> dict[str, Any]:
@@ -105,14 +108,18 @@ def resolve_section(section: str, default: Any, config_file: str | Path | None, 
 
 
 def resolve_run(registry, kind: str, config_file: str | Path | None, overrides: Overrides,
-                flags: dict[str, Any] | None = None) -> tuple[TrainConfig, Any, Any]:
+                flags: dict[str, Any] | None = None, base: Overrides = ()) -> tuple[TrainConfig, Any, Any]:
     """``(train, model, objective)`` configs of a new run of ``kind``: each section's
     defaults (:class:`TrainConfig`, ``registry.default_config(kind)``,
-    ``registry.default_objective_config(kind)``) resolved by :func:`resolve_section`;
-    the CLI ``flags`` are ``[train]``'s."""
-    return (resolve_section("train", TrainConfig(), config_file, overrides, flags),
-            resolve_section("model", registry.default_config(kind), config_file, overrides),
-            resolve_section("objective", registry.default_objective_config(kind), config_file, overrides))
+    ``registry.default_objective_config(kind)``), with the ``base`` items over them (a
+    preset's: :func:`hltp.training.presets.preset_overrides`), resolved by
+    :func:`resolve_section`; the CLI ``flags`` are ``[train]``'s."""
+    defaults = {"train": TrainConfig(), "model": registry.default_config(kind),
+                "objective": registry.default_objective_config(kind)}
+    based = {name: resolve_section(name, d, None, base) for name, d in defaults.items()}
+    return (resolve_section("train", based["train"], config_file, overrides, flags),
+            resolve_section("model", based["model"], config_file, overrides),
+            resolve_section("objective", based["objective"], config_file, overrides))
 
 
 @dataclass
@@ -123,16 +130,19 @@ class RunConfig:
     objective: dict[str, Any] = field(default_factory=dict)  # to_dict of the objective config
     data: dict[str, Any] = field(default_factory=dict)     # dir, hash, hist_steps, fut_steps
     teacher: dict[str, Any] = field(default_factory=dict)  # {"run": frozen teacher} or {"alone": True}
+    init: dict[str, Any] = field(default_factory=dict)     # --init: {"run": RUN, "freeze": [...], ...}
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "train": to_dict(self.train), "model": self.model,
-                "objective": self.objective, "data": self.data, "teacher": self.teacher}
+                "objective": self.objective, "data": self.data, "teacher": self.teacher,
+                "init": self.init}
 
     def to_toml(self) -> str:
         """The ``[train]``, ``[model]`` and ``[objective]`` tables as ``--config`` reads them
         (``RUN/config.toml``); kind, data and teacher, which are flags, as comments."""
         notes = [f"# hltp train {self.kind}: the resolved config of this run; pass it as --config",
-                 f"# data: {self.data or '-'}", f"# teacher: {self.teacher or '-'}", ""]
+                 f"# data: {self.data or '-'}", f"# teacher: {self.teacher or '-'}",
+                 f"# init: {self.init or '-'}", ""]
         return "\n".join(notes) + to_toml({"train": to_dict(self.train), "model": self.model,
                                             "objective": self.objective})
 
@@ -143,7 +153,7 @@ class RunConfig:
         rename, :data:`hltp.config.RENAMED_KEYS`)."""
         return RunConfig(kind=d["kind"], train=from_dict(TrainConfig, d["train"]), model=d["model"],
                          objective=d.get("objective", {}), data=renamed_keys(d.get("data", {})),
-                         teacher=d.get("teacher", {}))
+                         teacher=d.get("teacher", {}), init=d.get("init", {}))
 
 
 def model_lengths(model_cfg: Any) -> tuple[int | None, int]:

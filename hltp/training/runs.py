@@ -27,6 +27,7 @@ from hltp.runtime.distributed import DistEnv, init_distributed, shutdown
 from hltp.errors import UserError
 from hltp.io import atomic_write_json
 from hltp.runtime.precision import check_precision
+from hltp.training.presets import preset_overrides
 from hltp.training.run_config import RunConfig, check_data_fits, resolve_run, run_relative, stored_path
 from hltp.training.teacher_cache import taught_split, teacher_hash
 from hltp.models import registry as model_registry
@@ -68,6 +69,9 @@ class TrainRequest:
     progress: bool | None = None  # --progress / --no-progress: how it is shown, kept out of resume checks
     threads: int | None = None  # torch threads (hltp.runtime.threads.apply_threads); None: as they are
     precision: str | None = None  # fp32 or bf16 (hltp.runtime.precision)
+    preset: str | None = None  # --preset paper: hltp.training.presets, over the defaults (new runs only)
+    init: str | None = None  # --init RUN: start from that run's model weights (fine-tuning)
+    freeze: tuple[str, ...] = ()  # --freeze: model submodules kept at their --init weights
 
 
 # The [train] values a request's flags set (None: not given); a resume takes only
@@ -133,6 +137,33 @@ def _taught_splits(objective: nn.Module, teacher: _Teacher | None, objective_cfg
     return taught[0], (taught[1] if len(taught) > 1 else val_set)
 
 
+def _init_checkpoint(req: TrainRequest, cfg: RunConfig, out: Path) -> dict[str, Any] | None:
+    """The ``--init`` run's checkpoint (same kind), recorded in ``cfg.init``; None without one."""
+    if not req.init:
+        if req.freeze:
+            raise UserError("--freeze keeps modules at the weights of --init RUN; give --init")
+        return None
+    init = ck.load_checkpoint(req.init, expected_kind=req.kind, role="--init")
+    source = init["config"]
+    cfg.init = {"run": run_relative(req.init, out), "data_hash": source.get("data", {}).get("hash"),
+                "epochs": init["epoch"], "global_step": init["global_step"],
+                "init": source.get("init", {}), "freeze": list(req.freeze)}
+    return init
+
+
+def freeze_modules(model: nn.Module, names) -> None:
+    """``requires_grad = False`` on the named submodules (``encoder``, ``decoder.lstm``, ...),
+    so the optimizer never sees them (every objective builds its groups from trainable ones)."""
+    for name in names:
+        try:
+            module = model.get_submodule(name)
+        except AttributeError:
+            known = ", ".join(n for n, _ in model.named_children())
+            raise UserError(f"--freeze {name}: the model has no module {name!r}; its modules: "
+                            f"{known}") from None
+        module.requires_grad_(False)
+
+
 def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv | None = None):
     """``(Trainer, env)`` ready to ``fit()``; validates every input before writing anything.
 
@@ -144,7 +175,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         raise UserError(f"unknown model kind {req.kind!r}; known: {', '.join(registry.MODEL_KINDS)}")
     out = Path(req.out)
     _check_out_dir(out, req.resume)
-    resume_ckpt = None
+    resume_ckpt = init_ckpt = None
     if req.resume:
         resume_ckpt = ck.load_checkpoint(out, expected_kind=req.kind, role="--resume")
         cfg = RunConfig.from_dict(resume_ckpt["config"])
@@ -157,7 +188,8 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
         alone = bool(cfg.teacher.get("alone", False))
     else:
         train_cfg, model_cfg, objective_cfg = resolve_run(registry, req.kind, req.config_file,
-                                                          req.overrides, _flags(req))
+                                                          req.overrides, _flags(req),
+                                                          base=preset_overrides(req.preset, req.kind))
         teacher_run, alone = req.teacher, req.alone
         if teacher_run:
             teacher_entry = {"run": run_relative(teacher_run, out)}
@@ -165,6 +197,7 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
             teacher_entry = {"alone": True} if alone else {}
         cfg = RunConfig(kind=req.kind, train=train_cfg, model=to_dict(model_cfg),
                         objective=to_dict(objective_cfg), teacher=teacher_entry)
+        init_ckpt = _init_checkpoint(req, cfg, out)
 
     data = data if data is not None else open_data(req.data)
     manifest = data.manifest
@@ -185,6 +218,9 @@ def prepare_trainer(req: TrainRequest, *, registry=None, data=None, env: DistEnv
     env = env or init_distributed(cfg.train.device)
     ck.seed_everything(cfg.train.seed)  # identical initial weights on every rank
     model = registry.build_model(req.kind, model_cfg)
+    if init_ckpt is not None:
+        ck.load_state(model, init_ckpt["model"], "--init", ck.checkpoint_path(req.init))
+    freeze_modules(model, cfg.init.get("freeze", ()))
     objective, teacher = _build_objective(
         registry, req.kind, objective_cfg, model, teacher_run, alone,
         lambda tcfg: check_data_fits(manifest, tcfg, f"--teacher {teacher_run}"))
@@ -230,10 +266,11 @@ def train_argv(req: TrainRequest) -> list[str]:
     """
     argv = ["hltp", "train", req.kind, "--data", str(req.data), "--out", str(req.out)]
     for flag, value in (("--epochs", req.epochs), ("--batch-size", req.batch_size), ("--seed", req.seed),
-                        ("--teacher", req.teacher)):
+                        ("--teacher", req.teacher), ("--init", req.init)):
         argv += [] if value is None else [flag, str(value)]
+    argv += ["--freeze", ",".join(req.freeze)] if req.freeze else []
     argv += ["--no-teacher"] if req.alone else []
-    for flag, value in (("--config", req.config_file), ("--device", req.device), ("--precision", req.precision)):
+    for flag, value in (("--preset", req.preset), ("--config", req.config_file), ("--device", req.device), ("--precision", req.precision)):
         argv += [flag, str(value)] if value else []
     argv += [] if req.progress is None else ["--progress" if req.progress else "--no-progress"]
     items = req.overrides

@@ -1,9 +1,9 @@
-"""Training loop: the paper's recipe, resumable to the step, seeded, DDP-ready.
+"""Training loop: Adam, a cosine schedule, resumable to the step, seeded, DDP-ready.
 
 Adam over every learnable parameter of the objective (the model and, for the
 student, the KDM sigmas, in the groups of ``objective.param_groups`` where it
-has one), ``CosineAnnealingWarmRestarts`` stepped per batch from
-``lr`` to ``lr_min``, gradient clipping, and per epoch: validation loss and
+has one), ``CosineAnnealingWarmRestarts`` stepped per batch from ``lr`` to
+``lr_min`` with period ``restart_epochs`` (0: the whole run, so no restart), gradient clipping, and per epoch: validation loss and
 RMSE, a row in ``RUN/metrics.csv``, TensorBoard scalars when installed, and an
 atomic checkpoint. Shuffling depends only on ``(seed, epoch)`` and the RNG states
 are checkpointed, so a run killed at any point and resumed ends with the same
@@ -26,6 +26,7 @@ import torch
 from torch import nn
 from hltp.training import checkpoint as ck
 from hltp.data.loader import EpochBatches, iter_batches, subsample
+from hltp.data.mirror import random_mirror
 from hltp.runtime.distributed import DistEnv
 from hltp.errors import UserError
 from hltp.io import atomic_write_json, atomic_write_text, csv_text
@@ -167,6 +168,8 @@ class Trainer:
         self.objective.train()
         t0, seen = time.perf_counter(), 0
         for batch in batches.iterate(self.step_in_epoch):
+            if tc.mirror:
+                batch = random_mirror(batch, tc.seed, self.epoch, self.step_in_epoch, env.rank)
             batch = batch.to(env.device)
             with autocast(env.device, tc.precision):
                 out = self.ddp(batch)
