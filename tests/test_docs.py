@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PAGES = sorted(DOCS.glob("*.md"))
 HEADLINE = ROOT / "results" / "ngsim-us101-excerpt-tiny" / "comparison.json"
-HEADLINE_COLUMNS = ["Model", "1 s", "2 s", "3 s", "4 s", "5 s", "AVG", "paper, NGSIM AVG"]
+HEADLINE_COLUMNS = ["Model", "rule", "1 s", "2 s", "3 s", "4 s", "5 s", "AVG", "paper, NGSIM AVG"]
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
