@@ -155,7 +155,8 @@ def test_the_readme_stays_short_and_keeps_its_commands() -> None:
         assert lines[at + 1 : at + 4] == ["```bash", command, "```"]
 
 
-RESULT_SETS = sorted(p for p in (ROOT / "results").iterdir() if p.is_dir())
+# Sets of `hltp experiment` (results/benchmarks/ holds what benchmark scripts wrote).
+RESULT_SETS = sorted(p for p in (ROOT / "results").iterdir() if (p / "experiment.json").is_file())
 
 
 @pytest.mark.parametrize("folder", RESULT_SETS, ids=lambda p: p.name)
@@ -172,6 +173,17 @@ def test_generated_results_are_stamped_and_whole(folder: Path) -> None:
         assert f"Machine: {format_stamp(record['machine'])}." in (folder / f"{name}.md").read_text()
         rows = (folder / f"{name}.csv").read_text().strip().splitlines()
         assert len(rows) == len(record["rows"]) + 1  # the header, then one line per row
+
+
+def test_the_committed_acceptance_run_is_stamped_and_beats_constant_velocity() -> None:
+    from hltp.runtime.machine import STAMP_KEYS, format_stamp
+
+    record = json.loads((ROOT / "results" / "benchmarks" / "acceptance_us101.json").read_text())
+    assert sorted(record["machine"]) == sorted(STAMP_KEYS)
+    assert format_stamp(record["machine"]) in (ROOT / "results" / "benchmarks" / "acceptance_us101.md").read_text()
+    rmse = {row["name"]: row["rmse_m"] for row in record["rows"]}
+    for name in ("teacher", "student (KDM)"):  # what the README says of it
+        assert all(m < cv for m, cv in zip(rmse[name], rmse["constant velocity"])), name
 
 
 def test_the_site_builds_without_warnings(tmp_path: Path) -> None:
