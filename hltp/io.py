@@ -47,6 +47,14 @@ def check_output_path(path: str | os.PathLike, flag: str = "--out", *, folder: b
                 raise UserError(f"{path}: {flag} cannot be created: {parent} is a file, not a folder")
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise UserError(f"{path}: {flag} cannot be created: {parent} is not writable")
+            # os.access says yes to root everywhere, also on read-only mounts and /proc: try it.
+            try:
+                fd, probe = tempfile.mkstemp(dir=parent, prefix=".hltp-write-probe-")
+            except OSError as e:
+                raise UserError(f"{path}: {flag} cannot be created: {parent} is not writable "
+                                f"({e.strerror or type(e).__name__})") from None
+            os.close(fd)
+            os.unlink(probe)
             return
 
 

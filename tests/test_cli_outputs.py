@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import pytest
 
 from hltp import cli
+from hltp.errors import UserError
 from hltp_export import cli as export_cli
 
 
@@ -69,3 +71,15 @@ def test_a_folder_output_that_is_a_file_is_one_line(command, tmp_path, capsys):
     expected = f"hltp: error: {blocker}: --out cannot be created: it is a file, not a folder\n"
     assert capsys.readouterr().err == expected
     assert blocker.read_text() == ""
+
+
+def test_an_out_in_a_folder_that_refuses_files_is_one_line_even_for_root(tmp_path, capsys):
+    # /proc accepts os.access(W_OK) for root but no new file: the check must try, not ask.
+    from hltp.io import check_output_path
+
+    if not Path("/proc/self").is_dir():
+        pytest.skip("no /proc here")
+    with pytest.raises(UserError, match="/proc/nope: --out cannot be created: /proc is not writable"):
+        check_output_path("/proc/nope")
+    check_output_path(tmp_path / "new" / "run")  # a writable place passes and leaves nothing behind
+    assert list(tmp_path.iterdir()) == []
