@@ -22,7 +22,7 @@ that moment (through forward hooks on every submodule). It counts
   ``fasnn.LeakyIntegrator`` readouts (their output spikes: none), plus the
   hidden and cell state elements an LSTM/GRU layer rewrites each step
   (``recurrent_state_updates``), for the memory model's state traffic;
-* FFTs (``_fft_r2c``, ``_fft_c2c``, ``_fft_c2r``) by :func:`fft_op_counts`; a DFT
+* FFTs (``_fft_r2c``, ``_fft_c2c``, ``_fft_c2r``) by :func:`hltp_energy.fft.fft_op_counts`; a DFT
   taken as a product with ``fasnn``'s real DFT basis (``fasnn.fourier.dft_basis``,
   recognised by value) counts as the real FFT of the same length, not as MACs.
 
@@ -51,6 +51,7 @@ import torch
 from torch import Tensor, nn
 from torch.utils._python_dispatch import TorchDispatchMode
 
+from hltp_energy.fft import fft_op_counts, is_dft_basis
 from hltp_energy.provenance import Provenance
 
 aten = torch.ops.aten
@@ -133,31 +134,6 @@ class OpCounts:
         return getattr(self.total(), name) / self.samples
 
 
-def fft_op_counts(n: int, real_input: bool) -> tuple[int, int]:
-    """(real multiplies, real additions) of one length-``n`` FFT.
-
-    Radix-2 Cooley-Tukey: ``n/2 log2 n`` butterflies, each one complex multiply
-    (4 real multiplies, 2 additions) and two complex additions (4 additions),
-    so ``2 n log2 n`` multiplies and ``3 n log2 n`` additions; a real input
-    costs half (the packed half-length transform). ``log2 n`` is rounded up for
-    lengths that are not powers of two, an estimate.
-
-    >>> fft_op_counts(8, real_input=False)
-    (48, 72)
-    >>> fft_op_counts(8, real_input=True)
-    (24, 36)
-    >>> fft_op_counts(1, real_input=True)
-    (0, 0)
-    """
-    if n <= 1:
-        return 0, 0
-    stages = math.ceil(math.log2(n))
-    mults, adds = 2 * n * stages, 3 * n * stages
-    if real_input:
-        return mults // 2, adds // 2
-    return mults, adds
-
-
 def is_spike_tensor(t: Tensor) -> bool:
     """True when every element of ``t`` is 0 or 1 (and it has any elements)."""
     if not isinstance(t, Tensor) or t.numel() == 0 or t.is_complex():
@@ -185,18 +161,6 @@ def _product(layer: LayerCounts, a: Tensor, b: Tensor, rows: int, inner: int, co
     else:
         layer.macs += dense
         layer.effective_macs += int(a.count_nonzero()) * cols  # each non-zero input reaches cols outputs
-
-
-def is_dft_basis(t: Tensor) -> bool:
-    """True when ``t`` (2K, T) is ``fasnn``'s real DFT basis of a T-step window, stacked."""
-    if not isinstance(t, Tensor) or t.dim() != 2 or t.shape[0] != 2 * (t.shape[1] // 2 + 1):
-        return False
-    try:
-        from fasnn.fourier import dft_basis
-    except ImportError:
-        return False
-    ref = dft_basis(t.shape[1], dtype=t.dtype, device=t.device).reshape(t.shape)
-    return bool(torch.equal(t, ref))
 
 
 def _count_mm(layer: LayerCounts, a: Tensor, b: Tensor) -> None:

@@ -11,7 +11,8 @@ from torch import nn
 import fasnn
 from hltp.models.decoder import DecoderConfig
 from hltp.models.student import Student, StudentConfig
-from hltp_energy.counts import count_operations, fft_op_counts
+from hltp_energy.counts import count_operations
+from hltp_energy.fft import fft_op_counts
 from hltp_energy.presets import PRESETS, get_preset
 from hltp_energy.report import EnergyConfig, estimate_energy
 from hltp_export.samples import synthetic_batch
