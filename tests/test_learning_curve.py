@@ -65,3 +65,24 @@ def test_learning_curve_at_the_tiny_budget(data, tmp_path, capsys):
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert ": training" not in printed and "lc_real25_pre seed 1: done, reusing" in printed
+
+
+def test_train_all_in_parallel_makes_the_runs_one_by_one_makes(data, tmp_path):
+    from hltp.experiments.budget import get_budget
+    from hltp.experiments.runner import Runner, RunSpec
+
+    pre = RunSpec("pre", "teacher", ("train.mirror=true",))
+    tuned = RunSpec("tuned", "teacher", data=str(data), init=pre)
+    pairs = [(tuned, 0), (tuned, 1), (pre, 1)]
+    runners = {jobs: Runner(data, tmp_path / f"jobs{jobs}", get_budget("tiny"), (0, 1), jobs=jobs, threads=2)
+               for jobs in (1, 2)}
+    reports = {}
+    for jobs, runner in runners.items():
+        runner.train_all(pairs)
+        assert sorted((c["run"], c["seed"], c["status"]) for c in runner.commands) == [
+            ("pre", 0, "trained"), ("pre", 1, "trained"), ("tuned", 0, "trained"), ("tuned", 1, "trained")]
+        assert all(f"jobs{jobs}/runs/pre/seed{c['seed']}" in c["command"]
+                   for c in runner.commands if c["run"] == "tuned")
+        reports[jobs] = [runner.evaluate(tuned, seed)["rmse_m"] for seed in (0, 1)]
+    assert reports[1] == reports[2]  # same weights: the same numbers to the last bit
+    assert reports[1][0] != reports[1][1]

@@ -12,6 +12,8 @@ from hltp.cli.args import (add_config_argument, add_data_argument, add_device_ar
                            add_progress_argument, add_threads_argument)
 from hltp.training.presets import PRESETS
 
+PARALLEL = ("learning-curve",)  # the experiments whose runs --jobs trains in parallel
+
 # The experiment runner (torch) is imported inside run(), not here, so that `hltp --help`
 # does not import torch.
 
@@ -48,6 +50,9 @@ def register(subparsers) -> None:
                         "epochs, batch size, lr and sample counts")
     add_device_argument(p)
     add_threads_argument(p)
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="learning-curve: train up to N runs at once, each in its own process with "
+                        "1/N of --threads (the other experiments train their runs in turn; default 1)")
     add_progress_argument(p, default=False, help="show progress bars (default: off)")
     p.set_defaults(func=run)
 
@@ -60,9 +65,14 @@ def run(args: argparse.Namespace) -> int:
     seeds = budget.seeds if args.seeds is None else args.seeds
     if seeds < 1:
         raise UserError(f"--seeds must be at least 1, got {seeds}")
+    if args.jobs < 1:
+        raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.jobs > 1 and args.name not in PARALLEL:
+        print(f"note: --jobs applies to {', '.join(PARALLEL)}; {args.name} trains its runs in turn")
     start = time.perf_counter()
     runner = Runner(args.data, args.out, budget, tuple(range(seeds)), config_file=args.config,
-                    device=args.device, preset=args.preset, with_anchor=args.with_anchor, progress=args.progress)
+                    device=args.device, preset=args.preset, with_anchor=args.with_anchor, progress=args.progress,
+                    jobs=args.jobs, threads=args.threads)
     argv = ["hltp", "experiment", args.name, "--data", args.data, "--out", args.out, "--budget", args.budget,
             "--seeds", str(seeds)]  # the canonical form of this command, recorded in NAME.md/json
     argv += ["--preset", args.preset] if args.preset else []

@@ -95,6 +95,7 @@ def _label(pretrained: bool, mirror: bool) -> str:
 def run(runner: Runner) -> ExperimentResult:
     sim, hours = simulated_data(runner)
     runs = specs(runner, sim)
+    runner.train_all([(spec, seed) for spec in runs.values() for seed in runner.seeds])
     cv = runner.evaluate_cv()
     cv5 = cv["rmse_m"][-1]
     scores = {key: runner.rmse_by_seed(spec) for key, spec in runs.items()}

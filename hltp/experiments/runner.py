@@ -22,7 +22,9 @@ trained (epochs, samples, at ``tiny`` the toy model sizes).
 from __future__ import annotations
 
 import json
+import multiprocessing
 import shlex
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -31,6 +33,7 @@ from hltp.training import checkpoint as ck
 from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import Budget
 from hltp.io import cached_json, claim_folder
+from hltp.runtime.threads import apply_threads
 from hltp.training.presets import check_preset, pinned_keys
 from hltp.training.runs import TrainRequest, open_data, train_argv, train_or_reuse
 
@@ -60,6 +63,8 @@ class Runner:
     preset: str | None = None       # every run's --preset unless its spec names one
     with_anchor: bool = False       # the comparison adds every model anchored (--with-anchor)
     progress: bool = False
+    jobs: int = 1                   # training runs at a time in train_all
+    threads: int = 1                # this process's torch threads, shared among the jobs
     log: Callable[[str], None] = print
     commands: list[dict[str, Any]] = field(default_factory=list)
     _done: set[tuple[str, int]] = field(default_factory=set)
@@ -123,11 +128,45 @@ class Runner:
         req = self.train_request(spec, seed)
         status = train_or_reuse(req, label=f"{self.folder_name(spec)} seed {seed}", log=self.log,
                                 record="experiment_run.json")
+        self._record(spec, seed, status)
+        return run
+
+    def _record(self, spec: RunSpec, seed: int, status: str) -> None:
+        run = self.run_dir(spec, seed)
         self.commands.append({"run": self.folder_name(spec), "seed": seed, "status": status,
-                              "command": shlex.join(train_argv(req)),
+                              "command": shlex.join(train_argv(self.train_request(spec, seed))),
                               "config": json.loads((run / ck.CONFIG_NAME).read_text())})
         self._done.add((self.folder_name(spec), seed))
-        return run
+
+    def train_all(self, pairs: list[tuple[RunSpec, int]]) -> None:
+        """Train every ``(spec, seed)`` of ``pairs``, a run's teacher and init before it.
+
+        With ``jobs > 1`` the runs that depend on no unfinished run train ``jobs`` at a
+        time, each in a worker process of ``threads // jobs`` threads (torch's intra-op
+        threads scale poorly on small batches, whole runs in parallel do); the runs and
+        their records are those :meth:`train` makes one by one.
+        """
+        if self.jobs <= 1:
+            for spec, seed in pairs:
+                self.train(spec, seed)
+            return
+        levels: dict[int, dict[tuple[str, int], tuple[RunSpec, int]]] = {}
+
+        def visit(spec: RunSpec, seed: int) -> int:
+            depth = 1 + max((visit(b, seed) for b in (spec.teacher, spec.init) if b is not None), default=-1)
+            levels.setdefault(depth, {})[(self.folder_name(spec), seed)] = (spec, seed)
+            return depth
+
+        for spec, seed in pairs:
+            visit(spec, seed)
+        threads = max(1, self.threads // self.jobs)
+        with ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for depth in sorted(levels):
+                todo = [(spec, seed) for key, (spec, seed) in levels[depth].items() if key not in self._done]
+                futures = [pool.submit(_train_worker, self.train_request(spec, seed),
+                                       f"{self.folder_name(spec)} seed {seed}", threads) for spec, seed in todo]
+                for (spec, seed), future in zip(todo, futures):
+                    self._record(spec, seed, future.result())
 
     # --- evaluation -----------------------------------------------------------------------
     def eval_config(self, missing_s: float | None = None, half_history: bool = False) -> EvalConfig:
@@ -166,3 +205,10 @@ class Runner:
                          "splits": {k: v.get("samples") for k, v in self.manifest.get("splits", {}).items()}},
                 "eval": asdict(self.eval_config()) | {"progress": None},
                 "config_file": self.config_file, "runs": self.commands}
+
+
+def _train_worker(req: TrainRequest, label: str, threads: int) -> str:
+    """One run of :meth:`Runner.train_all` in a worker process; its :func:`train_or_reuse` status."""
+    apply_threads(threads, warn=False)
+    return train_or_reuse(req, label=label, log=lambda line: print(line, flush=True),
+                          record="experiment_run.json")
