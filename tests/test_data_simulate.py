@@ -336,6 +336,7 @@ def _fleet(y, lane, lane_from, lc_time, lc_dur, length):
                  lane=np.asarray(lane), lane_from=np.asarray(lane_from),
                  lc_time=np.asarray(lc_time, float), lc_dur=np.asarray(lc_dur, float),
                  cooldown=np.zeros(n), wander=np.zeros(n), acc_error=np.zeros(n), noise=np.zeros((n, 2)),
+                 drift=np.zeros((n, 2)),
                  v0=30 * ones, T=1.5 * ones, a_max=ones, b=2 * ones, s0=2 * ones,
                  politeness=np.zeros(n), length=np.asarray(length, float))
 
@@ -361,3 +362,28 @@ def test_lane_view_leaders_gaps_and_a_lane_changer_seen_in_both_lanes():
     # The obstacle (index n = 4) sits alone in lane 3 and is never anyone's leader.
     assert view.lane[view.veh == 4].tolist() == [3] and 4 not in view.lead
     assert np.all(np.diff(view.key) > 0)       # sorted by (lane, position)
+
+
+def test_tracking_drift_is_smooth_longitudinal_and_leaves_the_traffic_alone():
+    base = dict(minutes=1.0, seed=2, noise_ft=0.0)
+    drift, clean = (ngsim_columns(simulate(SimulationConfig(**base, track_drift_ft=d, track_drift_tau_s=1.0)))
+                    for d in (2.0, 0.0))
+    np.testing.assert_array_equal(drift["v_Vel"], clean["v_Vel"])  # same traffic: its own random stream
+    np.testing.assert_array_equal(drift["Local_X"], clean["Local_X"])  # along the road only
+    e = drift["Local_Y"] - clean["Local_Y"]  # ft
+    assert 1.7 < e.std() < 2.3
+    same = (drift["Vehicle_ID"][2:] == drift["Vehicle_ID"][:-2])
+    second = (e[2:] - 2 * e[1:-1] + e[:-2])[same]  # what the 10 Hz acceleration sees
+    white = e.std() * np.sqrt(6)                   # the same for white noise of that std
+    assert second.std() < 0.05 * white
+
+
+def test_a_driver_past_the_end_of_the_acceleration_lane_does_not_crash_the_lane_change_check():
+    # The end of the acceleration lane is a standing obstacle, vehicle index n of the lane
+    # view; a ramp driver past it (its acceleration error overshot) once made that obstacle
+    # its own 'old follower', an IndexError. Now it merges like any other ramp driver.
+    cfg = _quiet(minutes=0.5, ramp=True, ramp_inflow_veh_h=0.0, acc_noise_mps2=0.5)
+    sim = HighwaySimulator(cfg)
+    car = sim.place([cfg.ramp_end_m + 5.0], [10.0], [cfg.lanes + 1], v0=15.0)[0]
+    r = sim.run()
+    assert r.lane[r.vid == car][-1] == cfg.lanes

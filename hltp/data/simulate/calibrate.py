@@ -121,6 +121,9 @@ PARAMETERS = (  # in the order the search visits them
     Parameter("noise_tau_s", lambda c: c.noise_tau_s, _scalar("noise_tau_s"), 0.1, 10.0),
     Parameter("acc_noise_mps2", lambda c: c.acc_noise_mps2, _scalar("acc_noise_mps2"), 0.0, 3.0),
     Parameter("acc_noise_tau_s", lambda c: c.acc_noise_tau_s, _scalar("acc_noise_tau_s"), 0.2, 10.0),
+    Parameter("track_drift_ft", lambda c: c.track_drift_ft, _scalar("track_drift_ft"), 0.0, 8.0),
+    Parameter("track_drift_tau_s", lambda c: c.track_drift_tau_s, _scalar("track_drift_tau_s"), 0.2, 5.0),
+    Parameter("demand_swing", lambda c: c.demand_swing, _scalar("demand_swing"), 0.0, 0.9),
 )
 
 

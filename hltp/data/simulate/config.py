@@ -94,6 +94,11 @@ class SimulationConfig:
     # traffic models"); 0 keeps the exact IDM.
     acc_noise_mps2: float = 0.0
     acc_noise_tau_s: float = 1.0
+    # Video tracking errs along the road smoothly, over seconds (Montanino & Punzo 2015,
+    # "Trajectory data reconstruction and simulation-based validation against macroscopic
+    # traffic patterns"): a second-order error of this std on the written y; 0 keeps none.
+    track_drift_ft: float = 0.0
+    track_drift_tau_s: float = 0.7
     start_time_ms: int = 1_118_846_980_000  # Global_Time of the first frame
     first_frame: int = 1
     drivers: DriverPopulation = field(default_factory=DriverPopulation)
@@ -115,10 +120,10 @@ class SimulationConfig:
             (min(self.first_frame, self.start_time_ms) >= 0,
              "first_frame and start_time_ms must be >= 0 (NGSIM frame numbers and times)"),
             (0 <= self.demand_swing <= 1, f"demand_swing must be in [0, 1], got {self.demand_swing}"),
-            (min(self.noise_ft, self.wander_ft, self.warmup_s, self.acc_noise_mps2) >= 0,
-             "noise_ft, wander_ft, warmup_s and acc_noise_mps2 must be >= 0"),
+            (min(self.noise_ft, self.wander_ft, self.warmup_s, self.acc_noise_mps2, self.track_drift_ft) >= 0,
+             "noise_ft, wander_ft, warmup_s, acc_noise_mps2 and track_drift_ft must be >= 0"),
             (min(self.noise_tau_s, self.wander_tau_s, self.decision_interval_s, self.acc_noise_tau_s,
-                 self.demand_period_s) > 0, "time constants must be > 0"),
+                 self.demand_period_s, self.track_drift_tau_s) > 0, "time constants must be > 0"),
             (re.fullmatch(r"[A-Za-z0-9._-]*", self.name) is not None,
              f"name may hold only letters, digits, '.', '_' and '-', got {self.name!r}"),
         ]

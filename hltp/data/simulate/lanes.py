@@ -46,6 +46,7 @@ class Fleet:
     wander: np.ndarray     # lateral offset from the lane centre, m
     acc_error: np.ndarray  # the driver's acceleration error, m/s^2 (0 without acc_noise_mps2)
     noise: np.ndarray      # (n, 2) measurement noise (x, y), m
+    drift: np.ndarray      # (n, 2) the tracking drift's two AR(1) stages, in stage 1's std
     v0: np.ndarray         # IDM desired speed, m/s
     T: np.ndarray          # IDM time gap, s
     a_max: np.ndarray      # IDM maximum acceleration, m/s^2

@@ -18,7 +18,10 @@ differ in size and ability. A lane change is a minimum-jerk lateral motion of
 sideways in a jam): during its first half the driver is in both lanes (it keeps
 following its old leader and old-lane followers keep seeing it); afterwards
 only in the new lane. Lateral lane-keeping wander and NGSIM-like position noise
-(AR(1), a few tenths of a foot, ~0.5 s correlation) make the tracks look measured.
+(AR(1), a few tenths of a foot, ~0.5 s correlation) make the tracks look measured;
+``track_drift_ft`` adds a smooth longitudinal tracking error (two AR(1) stages in
+series: errors that wander over seconds but barely move the 10 Hz acceleration, as
+video tracking's do), off by default.
 
 Numerics: 10 Hz ballistic update (Treiber & Kanagaraj's "ballistic" scheme,
 speed clamped at zero); every step is vectorised over vehicles (a sort by
@@ -71,6 +74,8 @@ class HighwaySimulator:
     def __init__(self, cfg: SimulationConfig):
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
+        # The tracking drift draws from its own stream: switching it on leaves the traffic as it was.
+        self.drift_rng = np.random.default_rng([cfg.seed, 1])
         self.ramp_lane = cfg.lanes + 1 if cfg.ramp else 0
         self.dt = FRAME_PERIOD_S
         n_entry = cfg.lanes + (1 if cfg.ramp else 0)
@@ -84,6 +89,10 @@ class HighwaySimulator:
             self.entry_rate[-1] = cfg.ramp_inflow_veh_h / 3600.0
         self.pending = np.zeros(n_entry, dtype=np.int64)
         self.next_vid = 1
+        self.phi_drift = np.exp(-self.dt / cfg.track_drift_tau_s)
+        # In series, the second stage's std is sqrt((1 + phi^2) / (1 - phi^2)) times the first's.
+        self.drift_std2 = np.sqrt((1 + self.phi_drift**2) / (1 - self.phi_drift**2))
+        self.drift_scale = cfg.track_drift_ft * FT / self.drift_std2  # m per unit of stage 2
         self.fleet = self._new_fleet(draw_drivers(self.rng, cfg.drivers, 0), np.zeros(0), np.zeros(0),
                                      np.zeros(0, dtype=np.int64))
         self.sizes = {"length": [np.zeros(1)], "width": [np.zeros(1)], "v_class": [np.zeros(1, int)]}
@@ -103,6 +112,9 @@ class HighwaySimulator:
             acc_error=(self.rng.standard_normal(n) * cfg.acc_noise_mps2 if cfg.acc_noise_mps2 > 0
                        else np.zeros(n)),  # no draw at 0: recordings without it stay byte-identical
             noise=self.rng.standard_normal((n, 2)) * cfg.noise_ft * FT,
+            # (stage 1, stage 2) of the drift in units of stage 1's std; no draw at 0
+            drift=(self.drift_rng.standard_normal((n, 2)) * [1.0, self.drift_std2] if cfg.track_drift_ft > 0
+                   else np.zeros((n, 2))),
             **{k: drivers[k] for k in ("v0", "T", "a_max", "b", "s0", "politeness", "length")},
         )
 
@@ -136,7 +148,7 @@ class HighwaySimulator:
         pos = np.searchsorted(s.key, lane_key(cfg.lanes, f.y[r]))
         behind = pos[:, None] - np.arange(1, YIELD_CANDIDATES + 1)  # (R, K) entry ranks
         exists, safe = entry_in_lane(s, behind, cfg.lanes)
-        fol = s.veh[safe]
+        fol = np.where(exists, s.veh[safe], 0)  # a clipped rank may land on the obstacle (index n)
         gap = f.y[r][:, None] - f.length[r][:, None] - f.y[fol]
         a_yield = fleet_idm(f, fol, gap, f.v[r][:, None])
         ok = exists & (gap > 0) & (a_yield > -cfg.yield_decel)
@@ -155,7 +167,9 @@ class HighwaySimulator:
         best_lane = np.zeros(n, dtype=np.int64)
         main = s.rank[:n]
         old_f = np.where(main > 0, main - 1, 0)
-        has_old_f = (main > 0) & (s.lane[old_f] == f.lane)
+        # The end of the acceleration lane (vehicle n) is never a follower, even for a
+        # driver already past it.
+        has_old_f = (main > 0) & (s.lane[old_f] == f.lane) & (s.veh[old_f] < n)
         for d in (-1, 1):
             target = f.lane + d
             ok = cand & (target >= 1) & (target <= cfg.lanes)
@@ -300,7 +314,9 @@ class HighwaySimulator:
             f = self.fleet
             self._lane_change_decisions(s, acc)
             if cfg.acc_noise_mps2 > 0:  # decisions read the IDM; the driver applies it with error
-                acc = np.maximum(acc + f.acc_error, -MAX_DECEL)
+                # ...but never drives into the end of the acceleration lane by it.
+                wall = s.lead[s.rank[:len(f)]] == len(f)
+                acc = np.maximum(acc + np.where(wall, np.minimum(f.acc_error, 0.0), f.acc_error), -MAX_DECEL)
                 f.acc_error = (self.phi_acc * f.acc_error + np.sqrt(1 - self.phi_acc**2) * cfg.acc_noise_mps2
                                * self.rng.standard_normal(len(f)))
             v_new = f.v + acc * self.dt
@@ -308,11 +324,18 @@ class HighwaySimulator:
             if k >= warm:
                 lane_id = np.clip(np.floor(x / LANE_WIDTH_M).astype(np.int64) + 1, 1,
                                   cfg.lanes + (1 if cfg.ramp else 0))
-                rows.append((f.vid, np.full(len(f), k - warm), x, f.y, f.v, acc, lane_id, f.noise))
+                noise = f.noise if cfg.track_drift_ft == 0 else f.noise + np.c_[np.zeros(len(f)),
+                                                                                 self.drift_scale * f.drift[:, 1]]
+                rows.append((f.vid, np.full(len(f), k - warm), x, f.y, f.v, acc, lane_id, noise))
             f.y = f.y + f.v * self.dt + 0.5 * acc * self.dt**2
             f.v = np.maximum(v_new, 0.0)
             f.noise = (self.phi_noise * f.noise + np.sqrt(1 - self.phi_noise**2) * cfg.noise_ft * FT
                        * self.rng.standard_normal(f.noise.shape))
+            if cfg.track_drift_ft > 0:
+                one, two = f.drift[:, 0], f.drift[:, 1]
+                r = np.sqrt(1 - self.phi_drift**2)
+                f.drift = np.c_[self.phi_drift * one + r * self.drift_rng.standard_normal(len(f)),
+                                self.phi_drift * two + r * one]
             gone = f.y > cfg.road_length_m
             if gone.any():
                 self.fleet = f.take(~gone)
