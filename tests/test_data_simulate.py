@@ -336,7 +336,7 @@ def _fleet(y, lane, lane_from, lc_time, lc_dur, length):
                  lane=np.asarray(lane), lane_from=np.asarray(lane_from),
                  lc_time=np.asarray(lc_time, float), lc_dur=np.asarray(lc_dur, float),
                  cooldown=np.zeros(n), wander=np.zeros(n), acc_error=np.zeros(n), noise=np.zeros((n, 2)),
-                 drift=np.zeros((n, 2)),
+                 drift=np.zeros((n, 2)), v_cap=np.full(n, np.inf),
                  v0=30 * ones, T=1.5 * ones, a_max=ones, b=2 * ones, s0=2 * ones,
                  politeness=np.zeros(n), length=np.asarray(length, float))
 
@@ -387,3 +387,13 @@ def test_a_driver_past_the_end_of_the_acceleration_lane_does_not_crash_the_lane_
     car = sim.place([cfg.ramp_end_m + 5.0], [10.0], [cfg.lanes + 1], v0=15.0)[0]
     r = sim.run()
     assert r.lane[r.vid == car][-1] == cfg.lanes
+
+
+def test_a_downstream_bottleneck_caps_the_desired_speed_only_inside_it():
+    cfg = _quiet(minutes=1.0, lanes=1, road_length_m=800.0, bottleneck_speed_kmh=36.0, bottleneck_length_m=200.0)
+    sim = HighwaySimulator(cfg)
+    car = sim.place([300.0], [25.0], [1], v0=25.0)[0]
+    r = sim.run()
+    y, v = r.y[r.vid == car], r.v[r.vid == car]
+    assert v[y < 500].max() == pytest.approx(25.0, abs=0.1)   # free road before it
+    assert v[y > 700].max() < 10.5                            # slowed to about 10 m/s inside

@@ -145,3 +145,40 @@ def test_a_simulation_prepared_like_a_real_csv_has_the_same_statistics(tmp_path)
     assert prepared["samples"] == direct["samples"] > 0
     np.testing.assert_allclose(prepared["cv_rmse"], direct["cv_rmse"], rtol=1e-3)
     np.testing.assert_allclose(prepared["speed_q"], direct["speed_q"], rtol=1e-3)
+
+
+def test_pooled_tracks_keep_vehicles_of_different_seeds_apart():
+    from hltp.data.simulate.config import SimulationConfig
+    from hltp.data.simulate.traffic import simulate
+
+    runs = [simulate(SimulationConfig(minutes=0.2, seed=s, lanes=2, warmup_s=5)) for s in (1, 2)]
+    one, pooled = [cal.result_tracks(r) for r in runs], cal.pooled_tracks(runs)
+    assert len(pooled.vehicle) == sum(len(t.vehicle) for t in one)
+    assert len(np.unique(pooled.vehicle)) == sum(len(np.unique(t.vehicle)) for t in one)
+    stats = traffic_statistics(pooled)
+    assert stats["samples"] == sum(traffic_statistics(t)["samples"] for t in one)
+    # The pooled speed median lies between the two recordings' medians.
+    medians = sorted(traffic_statistics(t)["speed_q"][2] for t in one)
+    assert medians[0] <= stats["speed_q"][2] <= medians[1]
+
+
+def test_fit_over_pooled_seeds_in_a_pool_equals_in_turn_and_fits_only_the_named_parameters():
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    base = SimulationConfig(minutes=0.2, lanes=2, warmup_s=5, seed=4)
+    from hltp.data.simulate.traffic import simulate
+    real = traffic_statistics(cal.result_tracks(simulate(base)))
+    cc = cal.CalibrationConfig(minutes=0.2, seeds=2, rounds=1, coarse=(0.8,),
+                               parameters=("inflow_veh_h_lane", "demand_swing"))
+    assert [p.name for p in cal.searched(cc)] == ["inflow_veh_h_lane", "demand_swing"]
+    assert cal.evaluations(cc) == 3
+    in_turn = cal.fit(real, base, cc)
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pooled = cal.fit(real, base, cc, map_fn=pool.map)
+    assert pooled["loss"] == in_turn["loss"] and pooled["values"] == in_turn["values"]
+    assert len(in_turn["trail"]) == 3
+    moved = {k for t in in_turn["trail"] for k, v in t["values"].items() if v != in_turn["trail"][0]["values"][k]}
+    assert moved == {"inflow_veh_h_lane", "demand_swing"}
+    with pytest.raises(UserError, match="calibration.parameters: unknown speed"):
+        cal.searched(cal.CalibrationConfig(parameters=("speed",)))

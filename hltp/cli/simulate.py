@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 from hltp.config import read_toml, resolve, to_dict
 from hltp.data.simulate.config import SimulationConfig
@@ -45,7 +48,7 @@ def register(subparsers) -> None:
     add_config_argument(p, help="SimulationConfig values (keys as in the .summary.json 'config')")
     add_set_argument(p, metavar="KEY=VALUE", help="override one config value, e.g. --set drivers.truck_fraction=0.1 "
                         "(repeatable; over --config, under the flags above); calibration.KEY=VALUE "
-                        "sets the --like search (minutes, seed, rounds, fit_headway)")
+                        "sets the --like search (minutes, seed, seeds, rounds, fit_headway)")
     add_progress_argument(p, help="show a progress bar")
     add_threads_argument(p)
     p.set_defaults(func=run)
@@ -95,9 +98,13 @@ def _calibrated(args: argparse.Namespace, cfg: SimulationConfig):
                                                      if s.strip().startswith("calibration.")],
                  prefix="calibration.")
     real = traffic_statistics(prepared_tracks(args.like))
-    with progress_bar(total=cal.evaluations(cc), desc="calibrate", unit="sim",
-                      enabled=args.progress) as bar:
-        found = cal.fit(real, cfg, cc, bar.update)
+    workers = min(cc.seeds, args.threads or 1)
+    # The seeds of an evaluation simulate in parallel, one core each: the same fit as in turn.
+    pool = (ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) if workers > 1
+            else contextlib.nullcontext())
+    with progress_bar(total=cal.evaluations(cc), desc="calibrate", unit="sim", enabled=args.progress) as bar, \
+            pool:
+        found = cal.fit(real, cfg, cc, bar.update, map_fn=pool.map if workers > 1 else map)
     cfg = resolve(cfg, table=found["table"])
     make_folder(out)
     result = simulate(cfg)

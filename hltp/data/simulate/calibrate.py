@@ -25,10 +25,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hltp.config import resolve
+from hltp.config import Size, resolve
 from hltp.data.simulate.config import DriverPopulation, SimulationConfig
 from hltp.data.simulate.statistics import TrackArrays, traffic_statistics
 from hltp.data.simulate.traffic import SimulationResult, simulate
+from hltp.errors import UserError
 
 _DEFAULT_DRIVERS = DriverPopulation()
 
@@ -42,6 +43,11 @@ class CalibrationConfig:
     # was fitted on 3 min) misses its speed quantiles further on a longer recording.
     minutes: float = 5.0
     seed: int = 11                # one fixed seed for every evaluation: a deterministic search
+    # Recordings per evaluation (seeds seed, seed + 1, ...), their statistics pooled: whether a
+    # jam forms in a few minutes is chaotic, so one seed's fit fits that seed's jams.
+    seeds: Size = 1
+    # Fit only these of PARAMETERS (names, e.g. "demand_swing"); empty: all of them.
+    parameters: tuple[str, ...] = ()
     rounds: int = 2               # coarse steps, then fine ones; 0 measures the start only
     coarse: tuple[float, ...] = (0.5, 0.75, 1.35, 1.8)   # multiples tried in round 1
     fine: tuple[float, ...] = (0.88, 1.13)               # in later rounds
@@ -124,6 +130,7 @@ PARAMETERS = (  # in the order the search visits them
     Parameter("track_drift_ft", lambda c: c.track_drift_ft, _scalar("track_drift_ft"), 0.0, 8.0),
     Parameter("track_drift_tau_s", lambda c: c.track_drift_tau_s, _scalar("track_drift_tau_s"), 0.2, 5.0),
     Parameter("demand_swing", lambda c: c.demand_swing, _scalar("demand_swing"), 0.0, 0.9),
+    Parameter("bottleneck_speed_kmh", lambda c: c.bottleneck_speed_kmh, _scalar("bottleneck_speed_kmh"), 0.0, 120.0),
 )
 
 
@@ -145,6 +152,15 @@ def result_tracks(result: SimulationResult) -> TrackArrays:
     return TrackArrays(vehicle=result.vid[order], frame=result.frame[order],
                        x=result.x[order] + result.noise[order, 0],
                        y=result.y[order] + result.noise[order, 1])
+
+
+def pooled_tracks(results: list[SimulationResult]) -> TrackArrays:
+    """The measured rows of several simulations as one set (vehicle ids kept apart)."""
+    parts = [result_tracks(r) for r in results]
+    offsets = np.cumsum([0] + [int(p.vehicle.max()) + 1 if len(p.vehicle) else 0 for p in parts[:-1]])
+    return TrackArrays(vehicle=np.concatenate([p.vehicle + o for p, o in zip(parts, offsets)]),
+                       frame=np.concatenate([p.frame for p in parts]),
+                       x=np.concatenate([p.x for p in parts]), y=np.concatenate([p.y for p in parts]))
 
 
 def compare(sim: dict[str, Any], real: dict[str, Any], fit_headway: bool = True) -> list[dict[str, Any]]:
@@ -178,17 +194,28 @@ def initial_values(real: dict[str, Any], base: SimulationConfig) -> dict[str, fl
     return values
 
 
+def searched(cc: CalibrationConfig) -> tuple[Parameter, ...]:
+    """The :data:`PARAMETERS` that ``cc`` fits, in the search's order."""
+    known = {p.name for p in PARAMETERS}
+    unknown = [name for name in cc.parameters if name not in known]
+    if unknown:
+        raise UserError(f"calibration.parameters: unknown {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    return tuple(p for p in PARAMETERS if not cc.parameters or p.name in cc.parameters)
+
+
 def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
-        progress: Callable[[int], None] | None = None) -> dict[str, Any]:
-    """Coordinate search of :data:`PARAMETERS`; returns values, table, loss and the trail.
+        progress: Callable[[int], None] | None = None, map_fn: Callable = map) -> dict[str, Any]:
+    """Coordinate search of :func:`searched` parameters; returns values, table, loss and the trail.
 
     ``base`` gives everything not fitted (lanes, ramp, ...); each evaluation simulates
-    ``cc.minutes`` with seed ``cc.seed``. ``progress(1)`` is called per evaluation.
+    ``cc.minutes`` at each of ``cc.seeds`` seeds from ``cc.seed`` (through ``map_fn``: a
+    process pool's map runs them in parallel, with the same result). ``progress(1)`` is
+    called per evaluation.
     """
     def evaluate(values: dict[str, float]) -> tuple[float, dict[str, Any]]:
-        cfg = resolve(dataclasses.replace(base, minutes=cc.minutes, seed=cc.seed),
-                      table=fitted_table(values))
-        stats = traffic_statistics(result_tracks(simulate(cfg)))
+        cfgs = [resolve(dataclasses.replace(base, minutes=cc.minutes, seed=cc.seed + k), table=fitted_table(values))
+                for k in range(cc.seeds)]
+        stats = traffic_statistics(pooled_tracks(list(map_fn(simulate, cfgs))))
         loss = calibration_loss(compare(stats, real, cc.fit_headway))
         if progress is not None:
             progress(1)
@@ -198,7 +225,7 @@ def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
     best, stats = evaluate(values)
     trail = [{"values": dict(values), "loss": best}]
     for rnd in range(cc.rounds):
-        for p in PARAMETERS:
+        for p in searched(cc):
             for factor in (cc.coarse if rnd == 0 else cc.fine):
                 trial = dict(values)
                 start = values[p.name] or p.high / 8  # a zero grows from an eighth of its range
@@ -217,7 +244,7 @@ def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
 
 def evaluations(cc: CalibrationConfig) -> int:
     """Upper bound of the simulations :func:`fit` runs (for its progress bar)."""
-    return 1 + len(PARAMETERS) * (len(cc.coarse) + (cc.rounds - 1) * len(cc.fine))
+    return 1 + len(searched(cc)) * (len(cc.coarse) * (cc.rounds > 0) + max(cc.rounds - 1, 0) * len(cc.fine))
 
 
 LABELS = {  # statistic -> (row label, element labels)

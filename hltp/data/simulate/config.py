@@ -75,6 +75,11 @@ class SimulationConfig:
     ramp_inflow_veh_h: float = 600.0
     demand_swing: float = 0.35           # demand = mean * (1 + swing * sin(2 pi t / period))
     demand_period_s: float = 300.0
+    # A downstream bottleneck (a lane drop, a curve, the next jam): in the road's last
+    # bottleneck_length_m no driver wants more than bottleneck_speed_kmh, so a queue of
+    # congested traffic backs up into the section, as in a peak-hour recording; 0: none.
+    bottleneck_speed_kmh: float = 0.0
+    bottleneck_length_m: float = 150.0
     warmup_s: float = 45.0               # simulated before the first written frame
     lane_change_s: tuple[float, float] = (3.0, 5.0)
     lane_change_cooldown_s: float = 4.0
@@ -120,6 +125,8 @@ class SimulationConfig:
             (min(self.first_frame, self.start_time_ms) >= 0,
              "first_frame and start_time_ms must be >= 0 (NGSIM frame numbers and times)"),
             (0 <= self.demand_swing <= 1, f"demand_swing must be in [0, 1], got {self.demand_swing}"),
+            (self.bottleneck_speed_kmh >= 0 and 0 <= self.bottleneck_length_m <= self.road_length_m,
+             "need bottleneck_speed_kmh >= 0 and 0 <= bottleneck_length_m <= road_length_m"),
             (min(self.noise_ft, self.wander_ft, self.warmup_s, self.acc_noise_mps2, self.track_drift_ft) >= 0,
              "noise_ft, wander_ft, warmup_s, acc_noise_mps2 and track_drift_ft must be >= 0"),
             (min(self.noise_tau_s, self.wander_tau_s, self.decision_interval_s, self.acc_noise_tau_s,

@@ -48,6 +48,7 @@ class Fleet:
     noise: np.ndarray      # (n, 2) measurement noise (x, y), m
     drift: np.ndarray      # (n, 2) the tracking drift's two AR(1) stages, in stage 1's std
     v0: np.ndarray         # IDM desired speed, m/s
+    v_cap: np.ndarray      # the road's speed cap where the vehicle is now, m/s (inf: none)
     T: np.ndarray          # IDM time gap, s
     a_max: np.ndarray      # IDM maximum acceleration, m/s^2
     b: np.ndarray          # IDM comfortable deceleration, m/s^2
@@ -79,7 +80,7 @@ def lane_key(lane, y):
 def fleet_idm(fleet: Fleet, i, gap, v_lead, time_gap=None):
     """IDM acceleration of vehicles ``i`` behind leaders at ``gap`` driving ``v_lead``."""
     T = fleet.T[i] if time_gap is None else time_gap
-    return idm_acceleration(fleet.v[i], gap, fleet.v[i] - v_lead, v0=fleet.v0[i], T=T,
+    return idm_acceleration(fleet.v[i], gap, fleet.v[i] - v_lead, v0=np.minimum(fleet.v0[i], fleet.v_cap[i]), T=T,
                             a_max=fleet.a_max[i], b=fleet.b[i], s0=fleet.s0[i])
 
 

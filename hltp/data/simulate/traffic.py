@@ -115,8 +115,15 @@ class HighwaySimulator:
             # (stage 1, stage 2) of the drift in units of stage 1's std; no draw at 0
             drift=(self.drift_rng.standard_normal((n, 2)) * [1.0, self.drift_std2] if cfg.track_drift_ft > 0
                    else np.zeros((n, 2))),
+            v_cap=self._speed_cap(y),
             **{k: drivers[k] for k in ("v0", "T", "a_max", "b", "s0", "politeness", "length")},
         )
+
+    def _speed_cap(self, y) -> np.ndarray:
+        """The desired-speed cap at positions ``y`` (m/s): the bottleneck's, inf elsewhere."""
+        cfg = self.cfg
+        inside = np.asarray(y) > cfg.road_length_m - cfg.bottleneck_length_m
+        return np.where(inside & (cfg.bottleneck_speed_kmh > 0), cfg.bottleneck_speed_kmh / 3.6, np.inf)
 
     # --- one step ---------------------------------------------------------------------
 
@@ -329,6 +336,7 @@ class HighwaySimulator:
                 rows.append((f.vid, np.full(len(f), k - warm), x, f.y, f.v, acc, lane_id, noise))
             f.y = f.y + f.v * self.dt + 0.5 * acc * self.dt**2
             f.v = np.maximum(v_new, 0.0)
+            f.v_cap = self._speed_cap(f.y)
             f.noise = (self.phi_noise * f.noise + np.sqrt(1 - self.phi_noise**2) * cfg.noise_ft * FT
                        * self.rng.standard_normal(f.noise.shape))
             if cfg.track_drift_ft > 0:
