@@ -24,19 +24,25 @@ from hltp.data.simulate.config import SimulationConfig
 from hltp.errors import UserError
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # Found by the search of hltp.data.simulate.calibrate (loss 5.07), in two legs: from the
-    # defaults without the drivers' acceleration error, then from that fit with it at 0.8.
+    # Searched by hltp.data.simulate.calibrate on two pooled 10-minute recordings (seeds 11-12)
+    # over nine parameters, from a start picked by hand from probes (loss 2.74), then refined
+    # by hand on two 30-minute recordings (seeds 7 and 1): the tracking drift replaces the
+    # position noise, and the demand swing and desired speeds move so that jams form in every
+    # demand cycle, not in some seeds only. The record is results/simulation/us101/.
     "us101": {
         "inflow_veh_h_lane": 1050.0,
-        "decision_interval_s": 1.4,
+        "demand_swing": 0.37,
+        "bottleneck_speed_kmh": 45.0,
+        "decision_interval_s": 1.6632,
         "keep_right_bias": 0.09944,
-        "noise_ft": 0.1125,
-        "noise_tau_s": 0.80325,
-        "acc_noise_mps2": 0.8,
+        "noise_ft": 0.0,
+        "track_drift_ft": 2.45,
+        "track_drift_tau_s": 1.35,
+        "acc_noise_mps2": 0.6,
         "acc_noise_tau_s": 1.0,
         "drivers": {
-            "car_speed_kmh": [75.484, 12.738],
-            "truck_speed_kmh": [59.309, 4.549],
+            "car_speed_kmh": [72.0, 14.0],
+            "truck_speed_kmh": [57.0, 5.0],
             "car_time_gap_s": [1.069, 1.869],
             "car_max_acc": [1.3334, 2.6668],
             "comfortable_decel": [2.0001, 3.3335],
