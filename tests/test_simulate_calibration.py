@@ -85,6 +85,18 @@ def test_fitted_table_round_trips_through_toml():
     assert resolve(SimulationConfig(), table=tomllib.loads(text)) == cfg  # the defaults fit to themselves
 
 
+def test_a_presets_own_values_give_the_preset_exactly():
+    # So '--preset us101 --like DIR --set calibration.rounds=0' measures the preset itself,
+    # not one with the trucks' speeds re-derived from the defaults' proportions.
+    base = preset_config("us101")
+    values = {p.name: p.read(base) for p in cal.PARAMETERS}
+    from hltp.config import resolve
+    assert resolve(base, table=cal.fitted_table(values, base)) == base
+    values["desired_speed_kmh"] *= 0.5
+    trucks = resolve(base, table=cal.fitted_table(values, base)).drivers.truck_speed_kmh
+    assert trucks[0] == pytest.approx(base.drivers.truck_speed_kmh[0] * 0.5, abs=1e-3)
+
+
 def test_preset_us101_is_a_valid_config():
     cfg = preset_config("us101", minutes=1.0, seed=3)
     assert cfg.minutes == 1.0 and cfg.seed == 3 and set(PRESETS) == {"us101"}
@@ -109,6 +121,8 @@ def test_simulate_like_fits_and_writes_a_config_it_accepts(tmp_path, capsys):
         min(160, fit["statistics"][1]["real"][-1] * 3.6 * 1.1), rel=1e-9)  # the guess from the 95 % speed
     md = (tmp_path / "fit" / "calibration.md").read_text()
     assert "| CV RMSE (m) at 5 s |" in md and "(not fitted)" in md
+    assert "## Search\n\nThe search's best evaluation: 1 × 0.2 simulated min pooled (seed 11), loss" in md
+    assert fit["search_statistics"][0]["statistic"] == "cv_rmse"
     assert (tmp_path / "fit" / "calibration.png").stat().st_size > 0
     # Deterministic: the same search again gives the same fit.
     assert main([*like, "--out", str(tmp_path / "again")]) == 0

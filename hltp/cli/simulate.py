@@ -117,11 +117,19 @@ def _calibrated(args: argparse.Namespace, cfg: SimulationConfig):
     atomic_write_text(out / "calibrated.toml",
                       f"# hltp simulate --like {args.like}: fitted parameters (loss {found['loss']:.3f}); "
                       "pass as --config\n" + cal.table_toml(found["table"]))
+    # The search's best evaluation: its pooled seeds say more than one recording can.
+    searched_rows = cal.compare(found["stats"], real, cc.fit_headway)
+    seeds = f"seed {cc.seed}" if cc.seeds == 1 else f"seeds {cc.seed}-{cc.seed + cc.seeds - 1}"
+    search_title = (f"The search's best evaluation: {cc.seeds} × {cc.minutes:g} simulated min pooled ({seeds}), "
+                    f"loss {found['loss']:.3f}; {sum(r['ok'] for r in searched_rows if r['weight'])} of {fitted} "
+                    "fitted statistics within tolerance")
     atomic_write_text(out / "calibration.md", f"# Calibration\n\n{title}.\n\n"
-                      + cal.comparison_markdown(rows) + "\n")
+                      + cal.comparison_markdown(rows) + f"\n\n## Search\n\n{search_title}.\n\n"
+                      + cal.comparison_markdown(searched_rows) + "\n")
     atomic_write_json(out / "calibration.json", {
         "like": str(Path(args.like).resolve()), "calibration": to_dict(cc), "fitted": found["table"],
-        "values": found["values"], "loss": found["loss"], "statistics": rows, "search": found["trail"],
+        "values": found["values"], "loss": found["loss"], "statistics": rows,
+        "search_statistics": searched_rows, "search": found["trail"],
         "recording": {"minutes": cfg.minutes, "seed": cfg.seed}})
     plot_calibration(rows, out / "calibration.png", title=title)
     print(cal.comparison_markdown(rows))

@@ -78,39 +78,46 @@ TOLERANCES = {
 
 @dataclass(frozen=True)
 class Parameter:
-    """A fitted quantity; ``table(values)`` is the config table it sets from all fitted values
-    (nested, as ``--config`` reads it)."""
+    """A fitted quantity; ``table(values, base_drivers)`` is the config table it sets from all
+    fitted values (nested, as ``--config`` reads it); what it derives (the trucks' speeds
+    from the cars') keeps the base's proportions, so a base's own values give the base."""
 
     name: str
     read: Callable[[SimulationConfig], float]   # its value in a config
-    table: Callable[[dict[str, float]], dict[str, Any]]
+    table: Callable[[dict[str, float], DriverPopulation], dict[str, Any]]
     low: float
     high: float
 
 
-def _speed_table(values: dict[str, float]) -> dict[str, Any]:
-    # Trucks keep the default population's proportions to the cars' mean and spread.
+def _speed_table(values: dict[str, float], base: DriverPopulation) -> dict[str, Any]:
+    # Trucks keep the base population's proportions to the cars' mean and spread.
     mean, spread = values["desired_speed_kmh"], values["speed_spread"]
-    car, truck = _DEFAULT_DRIVERS.car_speed_kmh, _DEFAULT_DRIVERS.truck_speed_kmh
+    car, truck = base.car_speed_kmh, base.truck_speed_kmh
+    if car[1] <= 0:  # no spread to keep in proportion: the defaults' proportions
+        car, truck = _DEFAULT_DRIVERS.car_speed_kmh, _DEFAULT_DRIVERS.truck_speed_kmh
     f, g = mean / car[0], spread / (car[1] / car[0])
     return {"drivers": {"car_speed_kmh": [round(mean, 3), round(mean * spread, 3)],
                         "truck_speed_kmh": [round(truck[0] * f, 3), round(truck[1] * f * g, 3)]}}
 
 
-def _gap_table(values: dict[str, float]) -> dict[str, Any]:
-    lo, hi = _DEFAULT_DRIVERS.car_time_gap_s
+def _gap_table(values: dict[str, float], base: DriverPopulation) -> dict[str, Any]:
+    lo, hi = base.car_time_gap_s
     half, seconds = (hi - lo) / 2, values["time_gap_s"]
     return {"drivers": {"car_time_gap_s": [round(max(seconds - half, 0.2), 4), round(seconds + half, 4)]}}
 
 
-def _acceleration_table(values: dict[str, float]) -> dict[str, Any]:
-    f, d = values["acceleration_scale"], _DEFAULT_DRIVERS
-    return {"drivers": {"car_max_acc": [round(v * f, 4) for v in d.car_max_acc],
-                        "comfortable_decel": [round(v * f, 4) for v in d.comfortable_decel]}}
+def _acceleration_scale(c: SimulationConfig) -> float:
+    return c.drivers.car_max_acc[0] / _DEFAULT_DRIVERS.car_max_acc[0]
 
 
-def _scalar(key: str) -> Callable[[dict[str, float]], dict[str, Any]]:
-    return lambda values: {key: round(float(values[key]), 5)}
+def _acceleration_table(values: dict[str, float], base: DriverPopulation) -> dict[str, Any]:
+    f = values["acceleration_scale"] / (base.car_max_acc[0] / _DEFAULT_DRIVERS.car_max_acc[0])
+    return {"drivers": {"car_max_acc": [round(v * f, 4) for v in base.car_max_acc],
+                        "comfortable_decel": [round(v * f, 4) for v in base.comfortable_decel]}}
+
+
+def _scalar(key: str) -> Callable[[dict[str, float], DriverPopulation], dict[str, Any]]:
+    return lambda values, base: {key: round(float(values[key]), 5)}
 
 
 PARAMETERS = (  # in the order the search visits them
@@ -119,8 +126,7 @@ PARAMETERS = (  # in the order the search visits them
               _speed_table, 0.02, 0.45),
     Parameter("inflow_veh_h_lane", lambda c: c.inflow_veh_h_lane, _scalar("inflow_veh_h_lane"), 200.0, 2600.0),
     Parameter("time_gap_s", lambda c: float(np.mean(c.drivers.car_time_gap_s)), _gap_table, 0.6, 3.0),
-    Parameter("acceleration_scale", lambda c: c.drivers.car_max_acc[0] / _DEFAULT_DRIVERS.car_max_acc[0],
-              _acceleration_table, 0.3, 4.0),
+    Parameter("acceleration_scale", _acceleration_scale, _acceleration_table, 0.3, 4.0),
     Parameter("decision_interval_s", lambda c: c.decision_interval_s, _scalar("decision_interval_s"), 0.1, 20.0),
     Parameter("keep_right_bias", lambda c: c.keep_right_bias, _scalar("keep_right_bias"), 0.005, 2.0),
     Parameter("noise_ft", lambda c: c.noise_ft, _scalar("noise_ft"), 0.0, 3.0),
@@ -134,11 +140,12 @@ PARAMETERS = (  # in the order the search visits them
 )
 
 
-def fitted_table(values: dict[str, float]) -> dict[str, Any]:
-    """The nested config table of parameter values (what the fitted TOML holds)."""
+def fitted_table(values: dict[str, float], base: SimulationConfig | None = None) -> dict[str, Any]:
+    """The nested config table of parameter values over ``base`` (what the fitted TOML holds)."""
     out: dict[str, Any] = {}
+    drivers = (base or SimulationConfig()).drivers
     for p in PARAMETERS:
-        for key, value in p.table(values).items():
+        for key, value in p.table(values, drivers).items():
             if isinstance(value, dict):
                 out.setdefault(key, {}).update(value)
             else:
@@ -213,8 +220,8 @@ def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
     called per evaluation.
     """
     def evaluate(values: dict[str, float]) -> tuple[float, dict[str, Any]]:
-        cfgs = [resolve(dataclasses.replace(base, minutes=cc.minutes, seed=cc.seed + k), table=fitted_table(values))
-                for k in range(cc.seeds)]
+        cfgs = [resolve(dataclasses.replace(base, minutes=cc.minutes, seed=cc.seed + k),
+                        table=fitted_table(values, base)) for k in range(cc.seeds)]
         stats = traffic_statistics(pooled_tracks(list(map_fn(simulate, cfgs))))
         loss = calibration_loss(compare(stats, real, cc.fit_headway))
         if progress is not None:
@@ -238,7 +245,7 @@ def fit(real: dict[str, Any], base: SimulationConfig, cc: CalibrationConfig,
                 trail.append({"values": dict(trial), "loss": loss})
                 if loss < best:
                     best, values, stats = loss, trial, trial_stats
-    return {"values": values, "table": fitted_table(values), "loss": best, "stats": stats,
+    return {"values": values, "table": fitted_table(values, base), "loss": best, "stats": stats,
             "trail": trail}
 
 
