@@ -171,9 +171,11 @@ def test_pooled_tracks_keep_vehicles_of_different_seeds_apart():
     assert len(np.unique(pooled.vehicle)) == sum(len(np.unique(t.vehicle)) for t in one)
     stats = traffic_statistics(pooled)
     assert stats["samples"] == sum(traffic_statistics(t)["samples"] for t in one)
-    # The pooled speed median lies between the two recordings' medians.
-    medians = sorted(traffic_statistics(t)["speed_q"][2] for t in one)
-    assert medians[0] <= stats["speed_q"][2] <= medians[1]
+    # Pooled quantiles lie between the two recordings' own: no vehicle of one recording
+    # follows a vehicle of the other (a shared frame number once made them leaders).
+    for key, at in (("speed_q", 2), ("headway_q", 1)):
+        own = sorted(traffic_statistics(t)[key][at] for t in one)
+        assert own[0] <= stats[key][at] <= own[1], key
 
 
 def test_fit_over_pooled_seeds_in_a_pool_equals_in_turn_and_fits_only_the_named_parameters():

@@ -162,11 +162,15 @@ def result_tracks(result: SimulationResult) -> TrackArrays:
 
 
 def pooled_tracks(results: list[SimulationResult]) -> TrackArrays:
-    """The measured rows of several simulations as one set (vehicle ids kept apart)."""
+    """The measured rows of several simulations as one set: vehicle ids and frames kept apart
+    (a shared frame number would make vehicles of two recordings each other's leaders)."""
     parts = [result_tracks(r) for r in results]
-    offsets = np.cumsum([0] + [int(p.vehicle.max()) + 1 if len(p.vehicle) else 0 for p in parts[:-1]])
-    return TrackArrays(vehicle=np.concatenate([p.vehicle + o for p, o in zip(parts, offsets)]),
-                       frame=np.concatenate([p.frame for p in parts]),
+    ends = {"vehicle": [0], "frame": [0]}
+    for p in parts[:-1]:
+        for key in ends:
+            ends[key].append(ends[key][-1] + (int(getattr(p, key).max()) + 1 if len(p.frame) else 0))
+    return TrackArrays(vehicle=np.concatenate([p.vehicle + o for p, o in zip(parts, ends["vehicle"])]),
+                       frame=np.concatenate([p.frame + o for p, o in zip(parts, ends["frame"])]),
                        x=np.concatenate([p.x for p in parts]), y=np.concatenate([p.y for p in parts]))
 
 
