@@ -193,3 +193,22 @@ def test_the_site_builds_without_warnings(tmp_path: Path) -> None:
                           "-d", str(tmp_path / "site")], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0 and "WARNING" not in out.stderr, out.stderr[-2000:]
     assert (tmp_path / "site" / "concepts" / "index.html").is_file()
+
+
+def _table_rows(text: str) -> list[str]:
+    return [line for line in text.splitlines() if line.startswith("| ")]
+
+
+def test_the_simulation_page_shows_the_committed_calibration_record() -> None:
+    # docs/simulation.md's table of the us101 preset is the search section of the committed
+    # calibration.md, verbatim, and that record measured the preset that ships.
+    from hltp.data.simulate.presets import preset_table
+
+    folder = ROOT / "results" / "simulation-us101"
+    record = (folder / "calibration.md").read_text()
+    search = _table_rows(record[record.index("## Search"):])
+    assert len(search) == 18 and "\n".join(search) in "\n".join(_table_rows((DOCS / "simulation.md").read_text()))
+    fitted = json.loads((folder / "calibration.json").read_text())["fitted"]
+    preset = preset_table("us101")
+    assert all(fitted[k] == v for k, v in preset.items() if not isinstance(v, dict))
+    assert all(fitted["drivers"][k] == v for k, v in preset["drivers"].items())
