@@ -142,9 +142,8 @@ class Runner:
         """Train every ``(spec, seed)`` of ``pairs``, a run's teacher and init before it.
 
         With ``jobs > 1`` the runs that depend on no unfinished run train ``jobs`` at a
-        time, each in a worker process of ``threads // jobs`` threads (torch's intra-op
-        threads scale poorly on small batches, whole runs in parallel do); the runs and
-        their records are those :meth:`train` makes one by one.
+        time, each in a worker process of ``threads // jobs`` threads; the runs and their
+        records are those :meth:`train` makes one by one.
         """
         if self.jobs <= 1:
             for spec, seed in pairs:
