@@ -35,8 +35,8 @@ def register(subparsers) -> None:
                         f"for the simulator's defaults (default {d.preset})")
     p.add_argument("--epochs", type=int, default=d.epochs, help=f"epochs per model (default {d.epochs})")
     p.add_argument("--cslstm-epochs", type=int, default=d.cslstm_epochs,
-                   help=f"CS-LSTM's epochs, the first {d.cslstm_pretrain_epochs} MSE pre-training "
-                        f"(default {d.cslstm_epochs})")
+                   help=f"CS-LSTM's epochs, the first {d.cslstm_pretrain_epochs} of them MSE pre-training, "
+                        f"at lr {d.cslstm_lr:g} (default {d.cslstm_epochs})")
     p.add_argument("--seed", type=int, default=d.seed, help=f"seed of everything (default {d.seed})")
     p.add_argument("--train-samples", type=int, default=d.max_train_samples,
                    help=f"training samples used per epoch, 0 = all (default {d.max_train_samples})")

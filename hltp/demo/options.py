@@ -24,9 +24,12 @@ class DemoConfig:
     max_val_samples: int = 500
     max_eval_samples: int = 2000
     # CS-LSTM (small, anchored: hltp.demo.pipeline.DEMO_MODEL_OVERRIDES) trains several times faster per
-    # sample, so it sees cslstm_sample_factor times max_train_samples per epoch; its anchor makes
-    # most of the MSE pre-training unnecessary (1 epoch of 6).
+    # sample, so it sees cslstm_sample_factor times max_train_samples per epoch. With its anchor, MSE
+    # pre-training hurt it and so did the others' lr: at 1 epoch of MSE and lr 3e-3 it averaged 4.20
+    # and 4.13 m over seeds 0 and 1 against constant velocity's 4.16; with none and lr 1e-3,
+    # 4.08 and 4.01 m (the demo's data, docs/simulation.md).
     cslstm_epochs: int = 6
-    cslstm_pretrain_epochs: int = 1
+    cslstm_pretrain_epochs: int = 0
+    cslstm_lr: float = 1e-3
     cslstm_sample_factor: int = 2
     progress: bool = True

@@ -95,7 +95,7 @@ def _train(name: str, kind: str, cfg: DemoConfig, data: Path, run: Path, teacher
     samples = cfg.max_train_samples * (cfg.cslstm_sample_factor if kind == "cslstm" else 1)  # 0: all
     overrides = {**_model_overrides({**DEMO_MODEL_OVERRIDES[kind], **extra}),
                  "train.max_train_samples": samples, "train.max_val_samples": cfg.max_val_samples,
-                 "train.progress": cfg.progress, "train.lr": cfg.lr}
+                 "train.progress": cfg.progress, "train.lr": cfg.cslstm_lr if kind == "cslstm" else cfg.lr}
     if kind == "cslstm":
         overrides["objective.loss.pretrain_epochs"] = cfg.cslstm_pretrain_epochs
     train_or_reuse(TrainRequest(kind=kind, data=str(data), out=str(run), teacher=str(teacher) if teacher else None,
