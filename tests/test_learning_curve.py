@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 import pytest
+import torch
 
 from hltp.cli import main
 from hltp.data.dataset import open_prepared
@@ -71,6 +72,9 @@ def test_train_all_in_parallel_makes_the_runs_one_by_one_makes(data, tmp_path):
     from hltp.experiments.budget import get_budget
     from hltp.experiments.runner import Runner, RunSpec
 
+    # One thread per run on both paths (the workers get threads // jobs = 1); the fixture's
+    # 'hltp simulate' and 'hltp prepare' set this process's threads to the idle cores.
+    torch.set_num_threads(1)
     pre = RunSpec("pre", "teacher", ("train.mirror=true",))
     tuned = RunSpec("tuned", "teacher", data=str(data), init=pre)
     pairs = [(tuned, 0), (tuned, 1), (pre, 1)]
@@ -84,5 +88,5 @@ def test_train_all_in_parallel_makes_the_runs_one_by_one_makes(data, tmp_path):
         assert all(f"jobs{jobs}/runs/pre/seed{c['seed']}" in c["command"]
                    for c in runner.commands if c["run"] == "tuned")
         reports[jobs] = [runner.evaluate(tuned, seed)["rmse_m"] for seed in (0, 1)]
-    assert reports[1] == reports[2]  # same weights: the same numbers to the last bit
+    assert reports[1] == reports[2]  # same weights at the same threads: the same numbers to the last bit
     assert reports[1][0] != reports[1][1]

@@ -22,9 +22,7 @@ trained (epochs, samples, at ``tiny`` the toy model sizes).
 from __future__ import annotations
 
 import json
-import multiprocessing
 import shlex
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -33,7 +31,7 @@ from hltp.training import checkpoint as ck
 from hltp.evaluation.evaluate import EvalConfig, evaluate_baseline, evaluate_run
 from hltp.experiments.budget import Budget
 from hltp.io import cached_json, claim_folder
-from hltp.runtime.threads import apply_threads
+from hltp.runtime.threads import apply_threads, process_pool
 from hltp.training.presets import check_preset, pinned_keys
 from hltp.training.runs import TrainRequest, open_data, train_argv, train_or_reuse
 
@@ -128,14 +126,13 @@ class Runner:
         req = self.train_request(spec, seed)
         status = train_or_reuse(req, label=f"{self.folder_name(spec)} seed {seed}", log=self.log,
                                 record="experiment_run.json")
-        self._record(spec, seed, status)
+        self._record(spec, seed, req, status)
         return run
 
-    def _record(self, spec: RunSpec, seed: int, status: str) -> None:
-        run = self.run_dir(spec, seed)
+    def _record(self, spec: RunSpec, seed: int, req: TrainRequest, status: str) -> None:
         self.commands.append({"run": self.folder_name(spec), "seed": seed, "status": status,
-                              "command": shlex.join(train_argv(self.train_request(spec, seed))),
-                              "config": json.loads((run / ck.CONFIG_NAME).read_text())})
+                              "command": shlex.join(train_argv(req)),
+                              "config": json.loads((Path(req.out) / ck.CONFIG_NAME).read_text())})
         self._done.add((self.folder_name(spec), seed))
 
     def train_all(self, pairs: list[tuple[RunSpec, int]]) -> None:
@@ -143,7 +140,8 @@ class Runner:
 
         With ``jobs > 1`` the runs that depend on no unfinished run train ``jobs`` at a
         time, each in a worker process of ``threads // jobs`` threads; the runs and their
-        records are those :meth:`train` makes one by one.
+        records are those :meth:`train` makes one by one at that many threads (float sums
+        differ in the last bits between thread counts).
         """
         if self.jobs <= 1:
             for spec, seed in pairs:
@@ -159,13 +157,14 @@ class Runner:
         for spec, seed in pairs:
             visit(spec, seed)
         threads = max(1, self.threads // self.jobs)
-        with ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with process_pool(self.jobs) as pool:
             for depth in sorted(levels):
-                todo = [(spec, seed) for key, (spec, seed) in levels[depth].items() if key not in self._done]
-                futures = [pool.submit(_train_worker, self.train_request(spec, seed),
-                                       f"{self.folder_name(spec)} seed {seed}", threads) for spec, seed in todo]
-                for (spec, seed), future in zip(todo, futures):
-                    self._record(spec, seed, future.result())
+                todo = [(spec, seed, self.train_request(spec, seed))
+                        for key, (spec, seed) in levels[depth].items() if key not in self._done]
+                futures = [pool.submit(_train_worker, req, f"{self.folder_name(spec)} seed {seed}", threads)
+                           for spec, seed, req in todo]
+                for (spec, seed, req), future in zip(todo, futures):
+                    self._record(spec, seed, req, future.result())
 
     # --- evaluation -----------------------------------------------------------------------
     def eval_config(self, missing_s: float | None = None, half_history: bool = False) -> EvalConfig:
