@@ -16,6 +16,7 @@ from hltp_energy.fft import fft_op_counts
 from hltp_energy.presets import PRESETS, get_preset
 from hltp_energy.report import EnergyConfig, estimate_energy
 from hltp_export.samples import synthetic_batch
+from spiking_stacks import SpikesIntoLinear
 
 
 def test_linear_on_spikes_is_spikes_times_fan_out() -> None:
@@ -131,21 +132,10 @@ def _spikingjelly_synops(model: nn.Module, *args) -> int:
     return int(counter.get_total())
 
 
-class SpikingStack(nn.Module):
-    """A FASNN layer whose spikes drive a Linear: every SOP after the first layer."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.snn = fasnn.FASNN(6, 12, fourier=False)
-        self.readout = nn.Linear(12, 5)
-
-    def forward(self, x):
-        return self.readout(self.snn(x).spikes)
-
 
 def test_agrees_with_spikingjelly_synop_counter() -> None:
     torch.manual_seed(0)
-    stack = SpikingStack()
+    stack = SpikesIntoLinear(6, 12, 5)
     x = 3.0 * torch.randn(8, 4, 6)
     ours = count_operations(stack, x).total().sops
     assert ours > 0

@@ -15,6 +15,7 @@ from hltp_energy.counts import count_operations
 from hltp_energy.presets import PRESETS, EnergyPreset
 from hltp_energy.report import EnergyConfig, break_even_lines, estimate_energy
 from hltp_export.samples import synthetic_batch
+from spiking_stacks import SpikesIntoLinear
 
 # Every student whose layers NeuroBench counts: readout x decoder, and the plain SNN. Not decoder.kind=lstm
 # nor neuron=recurrent: NeuroBench marks nn.LSTM / nn.GRU "not yet supported" (docs/energy.md).
@@ -115,22 +116,13 @@ def test_counts_per_sample_do_not_depend_on_the_batch() -> None:
                 assert getattr(layer, f.name) == sum(getattr(a.layers[name], f.name) for a in alone), (name, f.name)
 
 
-class SpikesToReadout(nn.Module):
-    """FASNN (T = 3, F = 2 -> H = 4) whose spike train drives Linear(4, 2): the QANN reads 2-bit counts."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.snn = fasnn.FASNN(2, 4, fourier=False)
-        self.readout = nn.Linear(4, 2)
-
-    def forward(self, x):
-        return self.readout(self.snn(x).spikes)
-
 
 def test_quantized_ann_baseline_and_break_even_by_hand() -> None:
     torch.manual_seed(0)
     # T = B = 3: the report divides by the input's leading size.
-    report = estimate_energy(SpikesToReadout(), 3.0 * torch.randn(3, 3, 2), EnergyConfig(presets=("fp32", "loihi")))
+    # FASNN (T = 3, F = 2 -> H = 4) whose spikes drive Linear(4, 2): the QANN reads 2-bit counts.
+    report = estimate_energy(SpikesIntoLinear(2, 4, 2), 3.0 * torch.randn(3, 3, 2),
+                             EnergyConfig(presets=("fp32", "loihi")))
     # Synapse 3 x 2 x 4 = 24 MACs (4.6 pJ); 4 quantized activations, one per neuron (0.9 pJ); the readout
     # once over the window, 24 / 3 = 8 products of a ceil(log2(3 + 1)) = 2-bit count (2 x 0.9 pJ).
     assert report["qann_energy_pj"]["fp32"] == pytest.approx(24 * 4.6 + 4 * 0.9 + 8 * 1.8)

@@ -179,8 +179,7 @@ def test_pooled_tracks_keep_vehicles_of_different_seeds_apart():
 
 
 def test_fit_over_pooled_seeds_in_a_pool_equals_in_turn_and_fits_only_the_named_parameters():
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from hltp.runtime.threads import parallel_map
 
     base = SimulationConfig(minutes=0.2, lanes=2, warmup_s=5, seed=4)
     from hltp.data.simulate.traffic import simulate
@@ -190,8 +189,8 @@ def test_fit_over_pooled_seeds_in_a_pool_equals_in_turn_and_fits_only_the_named_
     assert [p.name for p in cal.searched(cc)] == ["inflow_veh_h_lane", "demand_swing"]
     assert cal.evaluations(cc) == 3
     in_turn = cal.fit(real, base, cc)
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        pooled = cal.fit(real, base, cc, map_fn=pool.map)
+    with parallel_map(2) as map_fn:
+        pooled = cal.fit(real, base, cc, map_fn=map_fn)
     assert pooled["loss"] == in_turn["loss"] and pooled["values"] == in_turn["values"]
     assert len(in_turn["trail"]) == 3
     moved = {k for t in in_turn["trail"] for k, v in t["values"].items() if v != in_turn["trail"][0]["values"][k]}

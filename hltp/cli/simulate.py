@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 from hltp.config import read_toml, resolve, to_dict
 from hltp.data.simulate.config import SimulationConfig
@@ -91,6 +88,7 @@ def _calibrated(args: argparse.Namespace, cfg: SimulationConfig):
     from hltp.io import atomic_write_json, atomic_write_text
     from hltp.plots.calibration import plot_calibration
     from hltp.runtime.progress import progress as progress_bar
+    from hltp.runtime.threads import parallel_map
 
     out = Path(args.out)
     check_output_folder(out)
@@ -98,13 +96,10 @@ def _calibrated(args: argparse.Namespace, cfg: SimulationConfig):
                                                      if s.strip().startswith("calibration.")],
                  prefix="calibration.")
     real = traffic_statistics(prepared_tracks(args.like))
-    workers = min(cc.seeds, args.threads or 1)
     # The seeds of an evaluation simulate in parallel, one core each: the same fit as in turn.
-    pool = (ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) if workers > 1
-            else contextlib.nullcontext())
     with progress_bar(total=cal.evaluations(cc), desc="calibrate", unit="sim", enabled=args.progress) as bar, \
-            pool:
-        found = cal.fit(real, cfg, cc, bar.update, map_fn=pool.map if workers > 1 else map)
+            parallel_map(min(cc.seeds, args.threads or 1)) as map_fn:
+        found = cal.fit(real, cfg, cc, bar.update, map_fn=map_fn)
     cfg = resolve(cfg, table=found["table"])
     make_folder(out)
     result = simulate(cfg)

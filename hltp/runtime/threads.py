@@ -23,11 +23,14 @@ True
 from __future__ import annotations
 
 import argparse
+import contextlib
+import multiprocessing
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import TextIO
+from typing import Callable, Iterator, TextIO
 
 from hltp.errors import UserError
 
@@ -162,3 +165,19 @@ def apply_threads_argument(args: argparse.Namespace) -> None:
     """If the parsed command has ``--threads``, apply it and store the count used in ``args.threads``."""
     if hasattr(args, "threads"):
         args.threads = apply_threads(args.threads)
+
+
+def process_pool(workers: int) -> ProcessPoolExecutor:
+    """``workers`` worker processes, started by spawn: a forked child inherits torch's thread
+    pools mid-state and can deadlock in them."""
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+@contextlib.contextmanager
+def parallel_map(workers: int) -> Iterator[Callable]:
+    """A ``map`` over ``workers`` processes (:func:`process_pool`); the builtin for one."""
+    if workers <= 1:
+        yield map
+        return
+    with process_pool(workers) as pool:
+        yield pool.map

@@ -106,12 +106,12 @@ def _gap_table(values: dict[str, float], base: DriverPopulation) -> dict[str, An
     return {"drivers": {"car_time_gap_s": [round(max(seconds - half, 0.2), 4), round(seconds + half, 4)]}}
 
 
-def _acceleration_scale(c: SimulationConfig) -> float:
-    return c.drivers.car_max_acc[0] / _DEFAULT_DRIVERS.car_max_acc[0]
+def _acceleration_scale(drivers: DriverPopulation) -> float:
+    return drivers.car_max_acc[0] / _DEFAULT_DRIVERS.car_max_acc[0]
 
 
 def _acceleration_table(values: dict[str, float], base: DriverPopulation) -> dict[str, Any]:
-    f = values["acceleration_scale"] / (base.car_max_acc[0] / _DEFAULT_DRIVERS.car_max_acc[0])
+    f = values["acceleration_scale"] / _acceleration_scale(base)
     return {"drivers": {"car_max_acc": [round(v * f, 4) for v in base.car_max_acc],
                         "comfortable_decel": [round(v * f, 4) for v in base.comfortable_decel]}}
 
@@ -126,7 +126,7 @@ PARAMETERS = (  # in the order the search visits them
               _speed_table, 0.02, 0.45),
     Parameter("inflow_veh_h_lane", lambda c: c.inflow_veh_h_lane, _scalar("inflow_veh_h_lane"), 200.0, 2600.0),
     Parameter("time_gap_s", lambda c: float(np.mean(c.drivers.car_time_gap_s)), _gap_table, 0.6, 3.0),
-    Parameter("acceleration_scale", _acceleration_scale, _acceleration_table, 0.3, 4.0),
+    Parameter("acceleration_scale", lambda c: _acceleration_scale(c.drivers), _acceleration_table, 0.3, 4.0),
     Parameter("decision_interval_s", lambda c: c.decision_interval_s, _scalar("decision_interval_s"), 0.1, 20.0),
     Parameter("keep_right_bias", lambda c: c.keep_right_bias, _scalar("keep_right_bias"), 0.005, 2.0),
     Parameter("noise_ft", lambda c: c.noise_ft, _scalar("noise_ft"), 0.0, 3.0),
@@ -165,12 +165,13 @@ def pooled_tracks(results: list[SimulationResult]) -> TrackArrays:
     """The measured rows of several simulations as one set: vehicle ids and frames kept apart
     (a shared frame number would make vehicles of two recordings each other's leaders)."""
     parts = [result_tracks(r) for r in results]
-    ends = {"vehicle": [0], "frame": [0]}
-    for p in parts[:-1]:
-        for key in ends:
-            ends[key].append(ends[key][-1] + (int(getattr(p, key).max()) + 1 if len(p.frame) else 0))
-    return TrackArrays(vehicle=np.concatenate([p.vehicle + o for p, o in zip(parts, ends["vehicle"])]),
-                       frame=np.concatenate([p.frame + o for p, o in zip(parts, ends["frame"])]),
+
+    def apart(key: str) -> np.ndarray:  # each part's ids shifted past the previous parts'
+        ids = [getattr(p, key) for p in parts]
+        shift = np.cumsum([0] + [int(v.max()) + 1 if len(v) else 0 for v in ids[:-1]])
+        return np.concatenate([v + o for v, o in zip(ids, shift)])
+
+    return TrackArrays(vehicle=apart("vehicle"), frame=apart("frame"),
                        x=np.concatenate([p.x for p in parts]), y=np.concatenate([p.y for p in parts]))
 
 

@@ -48,7 +48,7 @@ class Fleet:
     noise: np.ndarray      # (n, 2) measurement noise (x, y), m
     drift: np.ndarray      # (n, 2) the tracking drift's two AR(1) stages, in stage 1's std
     v0: np.ndarray         # IDM desired speed, m/s
-    v_cap: np.ndarray      # the road's speed cap where the vehicle is now, m/s (inf: none)
+    v_cap: np.ndarray      # the road's speed cap where it is, m/s (inf: none); set once per step, read by every IDM call
     T: np.ndarray          # IDM time gap, s
     a_max: np.ndarray      # IDM maximum acceleration, m/s^2
     b: np.ndarray          # IDM comfortable deceleration, m/s^2
